@@ -1,0 +1,77 @@
+"""Event guards: real-valued functions that are positive before their event and cross to
+zero at it (each is used with ``direction=False``, a downward crossing).
+
+Every guard is continuous where it crosses zero, so diffrax's root finder locates the event
+time exactly and gradients flow through it (implicit function theorem). Guards are made
+dimensionless (angles in rad, lengths over l, forces over m_b g, rates times sqrt(l/g)) so
+several can be compared: a phase's solve stops at the first zero of their minimum, and the
+guard that is (nearly) zero there says which event it was.
+"""
+
+import jax.numpy as jnp
+
+from .geometry import swing_foot_height
+from .phases.double_support import front_leg_load, rear_leg
+from .phases.pushoff import impeding_force, propulsive_force, spring_force
+from .phases.single_support import rigid_stance_load
+
+
+def time_scale(p):
+    """``sqrt(l/g)`` [s], the pendulum time scale."""
+    return jnp.sqrt(p.l / p.g)
+
+
+def fall_back_guard(y, p):
+    """``theta_s' sqrt(l/g)``: the stance leg stops (it can only do so before the apex)."""
+    return y[1] * time_scale(p)
+
+
+def stance_load_guard(y, p, extending):
+    """Stance-leg load over m_b g: the rigid-leg load in SS; in SSP the spring force, which
+    reaches zero when the spring is spent (r = r0). Either zero is a ``flight`` failure."""
+    load = jnp.where(extending, spring_force(y[2], p), rigid_stance_load(y, p))
+    return load / (p.m_b * p.g)
+
+
+def pushoff_guard(y, p):
+    """``max(-(theta_s + trig), (F_i - F_p) / (m_b g))``: <= 0 exactly when the spring is
+    enabled (``-theta_s < trig``) *and* the spring force beats the leg load (``F_p > F_i``).
+    A max of two continuous functions, so it is continuous whichever condition comes last."""
+    enabled = -(y[0] + p.trig)
+    overcome = (impeding_force(y, p) - propulsive_force(y, p)) / (p.m_b * p.g)
+    return jnp.maximum(enabled, overcome)
+
+
+def compressed_stop_guard(r, dr, p):
+    """``max(r, sqrt(l/g) dr) / l``: zero when the spring returns to r = 0 *moving down*.
+
+    Pushoff (and post-collision double support) starts at r = 0 with dr >= 0; the dr term keeps
+    the guard clearly positive then, so the start is not taken for a return to the stop."""
+    return jnp.maximum(r, time_scale(p) * dr) / p.l
+
+
+def swing_guard(y, p, armed):
+    """Heel-strike guard with its arming built in.
+
+    Unarmed: ``max(theta_n, -H/l)``, H the swing-foot height: zero at the first instant the
+    swing leg is past the vertical (theta_n <= 0) *and* the foot is above ground (H >= 0), i.e.
+    after the mid-stance scuff, which is ignored (McGeer 1990, Garcia et al. 1998). Armed:
+    ``H/l``, whose downward zero is heel strike. Both forms are continuous."""
+    height = swing_foot_height(y, p.l) / p.l
+    return jnp.where(armed, height, jnp.maximum(y[4], -height))
+
+
+def liftoff_guard(z, d, p):
+    """``(r0 - r) / l`` in double support: zero when the rear spring reaches its rest length."""
+    return (p.r0 - rear_leg(z, d, p)[1]) / p.l
+
+
+def rear_stop_guard(z, d, p):
+    """The rear spring back at its compressed stop in double support (``stall``)."""
+    _, r, dr, _ = rear_leg(z, d, p)
+    return compressed_stop_guard(r, dr, p)
+
+
+def front_load_guard(z, d, p):
+    """Front-leg load over m_b g in double support (``flight`` when it reaches zero)."""
+    return front_leg_load(z, d, p) / (p.m_b * p.g)

@@ -1,0 +1,78 @@
+"""Numerical settings of every phase solve, as one static (hashable) configuration."""
+
+import diffrax
+import jax.numpy as jnp
+import equinox as eqx
+import optimistix as optx
+
+
+class SolverConfig(eqx.Module):
+    """How phases are integrated and events located.
+
+    Attributes:
+        solver: a diffrax adaptive solver (default ``Dopri8``: at rtol 1e-10 it takes far
+            fewer steps than Tsit5 on this model).
+        rtol, atol: step-size controller tolerances (default 1e-10, 1e-12).
+        event_tol: tolerance of the event-time root find (bisection) [s], and of the
+            guard's value there.
+        max_steps: solver steps allowed per phase segment.
+        max_segments: single-support segments per step (each ends at an event: pushoff,
+            heel-strike arming, spring stop, ...). Three suffice for an ordinary step.
+        max_step_time: bound on a step's duration in units of sqrt(l/g); a step that has not
+            struck by then fails with ``no_strike`` (``stall`` in double support).
+        adjoint: ``"forward"`` (``diffrax.ForwardMode``: ``jax.jacfwd``, ``jax.jvp`` and the
+            forward-mode Newton solvers) or ``"reverse"`` (``RecursiveCheckpointAdjoint``:
+            ``jax.grad``, ``jax.jacrev``).
+    """
+
+    solver: diffrax.AbstractAdaptiveSolver = eqx.field(static=True, default_factory=diffrax.Dopri8)
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-12)
+    event_tol: float = eqx.field(static=True, default=1e-12)
+    max_steps: int = eqx.field(static=True, default=2048)
+    max_segments: int = eqx.field(static=True, default=6)
+    max_step_time: float = eqx.field(static=True, default=10.0)
+    adjoint: str = eqx.field(static=True, default="forward")
+
+    def __check_init__(self):
+        if self.adjoint not in ("forward", "reverse"):
+            raise ValueError(f"adjoint must be 'forward' or 'reverse', got {self.adjoint!r}")
+        for name in ("rtol", "atol", "event_tol", "max_step_time"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("max_steps", "max_segments"):
+            if not getattr(self, name) >= 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def solve(self, field, t0, t1, y0, args, guard):
+        """Integrate ``field`` from t0 towards t1, stopping at the first downward zero of
+        ``guard(t, y, args)``; ``t1 == t0`` is a no-op (used for finished batch members).
+
+        Callers resolve every guard that is <= 0 at t0 before the solve, so a guard's value
+        at t0 counts as positive: a segment that starts at the root of the previous event
+        (the guard is then +-1e-16) would otherwise, if rounding made it <= 0, hide a
+        crossing of any other guard in the first step (diffrax only fires on a sign change
+        from > 0)."""
+        adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        event = diffrax.Event(
+            lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.inf),
+            # Bisection, not Newton: it needs only signs, so it is safe at a kink of a min of
+            # guards and never diverges; the event time's derivative comes from the
+            # implicit function theorem either way.
+            root_finder=optx.Bisection(rtol=self.event_tol, atol=self.event_tol, flip=True),
+            direction=False,
+        )
+        return diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            self.solver,
+            t0=t0,
+            t1=t1,
+            dt0=None,
+            y0=y0,
+            args=args,
+            event=event,
+            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
+            max_steps=self.max_steps,
+            adjoint=adjoint,
+            throw=False,
+        )

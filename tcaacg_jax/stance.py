@@ -1,0 +1,165 @@
+"""Single support from liftoff to heel strike, pushoff included, as a fixed number of
+event-delimited segments (``lax.scan``, so the step stays reverse- and forward-differentiable
+and vmappable).
+
+Within a segment the discrete mode is fixed: whether the spring is extending (SS or SSP) and
+whether the heel-strike guard is armed. The solve stops at the first zero of the minimum of
+the active guards (``events.py``); the guard that is zero says what happened:
+
+    fall_back -> failure          flight -> failure
+    swing     -> arm the heel-strike guard, or (armed) heel strike: single support ends
+    pushoff   -> SSP starts       stop   -> spring back at r = 0, 1/2 m_b r'^2 lost, SS again
+
+At the start of every segment the failure guards and the pushoff condition are tested, so a
+walker whose spring is enabled while F_p > F_i already holds starts pushing at once (MODEL.md,
+"Phases" 2). Members that have finished integrate over an empty interval (t1 = t0).
+"""
+
+from typing import NamedTuple
+
+import diffrax
+import jax
+import jax.numpy as jnp
+
+from . import events
+from .phases.pushoff import single_support_pushoff_field
+from .phases.single_support import single_support_field
+from .status import Status
+
+FALL, LOAD, SWING, PUSH, STOP = range(5)
+_INACTIVE = 1e6  # value of a guard that cannot fire in the current mode
+
+
+class Stance(NamedTuple):
+    """State of the single-support integration, carried from segment to segment."""
+
+    t: jax.Array  # time since liftoff [s]
+    y: jax.Array  # [theta_s, theta_s', r, r', theta_n, theta_n'], shape (6,)
+    extending: jax.Array  # bool: in SSP
+    armed: jax.Array  # bool: the heel-strike guard is armed
+    done: jax.Array  # bool: struck or failed
+    status: jax.Array  # int Status (OK while running or struck)
+    extended: jax.Array  # bool: SSP happened during this stance
+    pushoff_time: jax.Array  # time SSP first began [s] (0 until it does)
+    stop_loss: jax.Array  # energy lost at the spring's compressed stop [J]
+    n_steps: jax.Array  # solver steps taken
+
+
+class Segment(NamedTuple):
+    """One segment, for dense re-integration (``stride``): start time/state, end time, mode."""
+
+    t0: jax.Array
+    t1: jax.Array
+    y0: jax.Array
+    extending: jax.Array
+
+
+def pushoff_possible(p):
+    """The spring can push only in spring mode with some precompression."""
+    return (p.r0 > 0) if p.mode == "spring" else jnp.asarray(False)
+
+
+def stance_field(t, y, args):
+    """SS or SSP vector field, by the segment's fixed mode."""
+    p, extending, _ = args
+    return jnp.where(extending, single_support_pushoff_field(t, y, p), single_support_field(t, y, p))
+
+
+def stance_guards(y, p, extending, armed):
+    """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
+    inactive = jnp.asarray(_INACTIVE)
+    push = jnp.where(extending | ~pushoff_possible(p), inactive, events.pushoff_guard(y, p))
+    stop = jnp.where(extending, events.compressed_stop_guard(y[2], y[3], p), inactive)
+    return jnp.stack(
+        [
+            events.fall_back_guard(y, p),
+            events.stance_load_guard(y, p, extending),
+            events.swing_guard(y, p, armed),
+            push,
+            stop,
+        ]
+    )
+
+
+def _first_event(t, y, args):
+    p, extending, armed = args
+    return jnp.min(stance_guards(y, p, extending, armed))
+
+
+def _segment(p, config, t_max):
+    def body(s: Stance, _):
+        g0 = stance_guards(s.y, p, s.extending, s.armed)
+        fell, flew = g0[FALL] <= 0, g0[LOAD] <= 0
+        failed_now = ~s.done & (fell | flew)
+        status = jnp.where(failed_now, jnp.where(fell, Status.FALL_BACK, Status.FLIGHT), s.status).astype(jnp.int32)
+        running = ~s.done & ~failed_now
+        push_now = running & ~s.extending & (g0[PUSH] <= 0)
+        extending = s.extending | push_now
+        pushoff_time = jnp.where(push_now & ~s.extended, s.t, s.pushoff_time)
+        armed = s.armed | (running & (g0[SWING] <= 0))
+
+        args = (p, extending, armed)
+        sol = config.solve(stance_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event)
+        t_end, y_end = sol.ts[-1], sol.ys[-1]
+        happened = running & (sol.result == diffrax.RESULTS.event_occurred)
+        timed_out = running & (sol.result == diffrax.RESULTS.successful)
+        solver_failed = running & ~happened & ~timed_out
+        finite = jnp.all(jnp.isfinite(y_end)) & jnp.isfinite(t_end)
+        y_end = jnp.where(running & finite, y_end, s.y)
+        t_end = jnp.where(running & finite, t_end, s.t)
+
+        which = jnp.argmin(stance_guards(y_end, p, extending, armed))
+        on = happened & finite
+        struck = on & (which == SWING) & armed
+        pushed = on & (which == PUSH)
+        stopped = on & (which == STOP)
+        status = jnp.select(
+            [running & ~finite, solver_failed, timed_out, on & (which == FALL), on & (which == LOAD)],
+            [Status.NONFINITE, Status.SOLVER, Status.NO_STRIKE, Status.FALL_BACK, Status.FLIGHT],
+            status,
+        ).astype(jnp.int32)
+        stop_loss = s.stop_loss + jnp.where(stopped, 0.5 * p.m_b * y_end[3] ** 2, 0.0)
+        y_next = jnp.where(stopped, y_end.at[2:4].set(0.0), y_end)
+        new = Stance(
+            t=t_end,
+            y=y_next,
+            extending=jnp.where(stopped, False, extending | pushed),
+            armed=armed | (on & (which == SWING)),
+            done=s.done | failed_now | (running & (status != Status.OK)) | struck,
+            status=status,
+            extended=s.extended | push_now | pushed,
+            pushoff_time=jnp.where(pushed & ~(s.extended | push_now), t_end, pushoff_time),
+            stop_loss=stop_loss,
+            n_steps=s.n_steps + jnp.asarray(sol.stats["num_steps"], jnp.int32),
+        )
+        return new, Segment(t0=s.t, t1=t_end, y0=s.y, extending=extending)
+
+    return body
+
+
+def single_support(y0, p, config, t_max, done):
+    """Integrate single support from ``y0`` (at t = 0) to heel strike or failure.
+
+    Returns the final ``Stance`` (``y`` is the state just before heel strike when ``status`` is
+    OK; ``extending`` tells whether the spring was extending then) and the ``Segment`` record.
+    ``done`` marks members that are not to be integrated at all (invalid start states)."""
+    zero = jnp.zeros((), y0.dtype)
+    start = Stance(
+        t=zero,
+        y=y0,
+        extending=jnp.asarray(False),
+        armed=jnp.asarray(False),
+        done=done,
+        status=jnp.asarray(Status.OK, jnp.int32),
+        extended=jnp.asarray(False),
+        pushoff_time=zero,
+        stop_loss=zero,
+        n_steps=jnp.asarray(0, jnp.int32),
+    )
+    final, segments = jax.lax.scan(_segment(p, config, t_max), start, length=config.max_segments)
+    unfinished = ~final.done
+    final = final._replace(
+        done=jnp.asarray(True),
+        status=jnp.where(unfinished, Status.NO_STRIKE, final.status).astype(jnp.int32),
+    )
+    return final, segments
