@@ -4,14 +4,20 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from .energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
+from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
+from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
 from .params import MODES, Params  # noqa: E402
 from .poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
+from .simulate import Stride, simulate, stride  # noqa: E402
 from .solver import SolverConfig  # noqa: E402
 from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, status_name  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FixedPoint",
+    "Gait",
     "MODES",
     "PUSHOFF_CLASS_NAMES",
     "STATUS_NAMES",
@@ -20,8 +26,20 @@ __all__ = [
     "SolverConfig",
     "Status",
     "StepInfo",
+    "Stride",
     "check_state",
+    "double_support_energy",
+    "find_gait",
+    "fixed_point",
+    "heel_strike",
+    "hip_energy",
+    "impulsive_pushoff",
     "map_batch",
     "poincare_map",
+    "post_collision_spring_rate",
+    "return_map",
+    "simulate",
+    "single_support_energy",
     "status_name",
+    "stride",
 ]

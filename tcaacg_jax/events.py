@@ -50,15 +50,19 @@ def compressed_stop_guard(r, dr, p):
     return jnp.maximum(r, time_scale(p) * dr) / p.l
 
 
-def swing_guard(y, p, armed):
-    """Heel-strike guard with its arming built in.
+UNARMED, SCUFFING, ARMED = 0, 1, 2
 
-    Unarmed: ``max(theta_n, -H/l)``, H the swing-foot height: zero at the first instant the
-    swing leg is past the vertical (theta_n <= 0) *and* the foot is above ground (H >= 0), i.e.
-    after the mid-stance scuff, which is ignored (McGeer 1990, Garcia et al. 1998). Armed:
-    ``H/l``, whose downward zero is heel strike. Both forms are continuous."""
+
+def swing_guard(y, p, swing):
+    """Heel-strike guard with its arming (MODEL.md, "Phases" 4), by swing phase:
+
+    ``UNARMED``: ``theta_n``, whose zero (the swing leg passing the vertical) arms the guard;
+    ``SCUFFING``: ``-H/l`` while the swing foot is below ground mid-stance (ignored, as in
+    McGeer 1990 and Garcia et al. 1998), zero when it clears the ground; ``ARMED``: ``H/l``,
+    whose downward zero is heel strike. H is the swing-foot height. Arming is an event of its
+    own so that the strike guard never switches on while negative."""
     height = swing_foot_height(y, p.l) / p.l
-    return jnp.where(armed, height, jnp.maximum(y[4], -height))
+    return jnp.select([swing == UNARMED, swing == SCUFFING], [y[4], -height], height)
 
 
 def liftoff_guard(z, d, p):

@@ -30,7 +30,7 @@ class SolverConfig(eqx.Module):
     atol: float = eqx.field(static=True, default=1e-12)
     event_tol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=2048)
-    max_segments: int = eqx.field(static=True, default=6)
+    max_segments: int = eqx.field(static=True, default=8)
     max_step_time: float = eqx.field(static=True, default=10.0)
     adjoint: str = eqx.field(static=True, default="forward")
 

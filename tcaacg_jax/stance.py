@@ -3,11 +3,13 @@ event-delimited segments (``lax.scan``, so the step stays reverse- and forward-d
 and vmappable).
 
 Within a segment the discrete mode is fixed: whether the spring is extending (SS or SSP) and
-whether the heel-strike guard is armed. The solve stops at the first zero of the minimum of
+the swing phase of the heel-strike guard (``events.swing_guard``). The solve stops at the first zero of the minimum of
 the active guards (``events.py``); the guard that is zero says what happened:
 
     fall_back -> failure          flight -> failure
-    swing     -> arm the heel-strike guard, or (armed) heel strike: single support ends
+    swing     -> unarmed: the swing leg passed the vertical, arm (scuffing if the foot is
+                 below ground); scuffing: the foot cleared the ground, armed;
+                 armed: heel strike, single support ends
     pushoff   -> SSP starts       stop   -> spring back at r = 0, 1/2 m_b r'^2 lost, SS again
 
 At the start of every segment the failure guards and the pushoff condition are tested, so a
@@ -22,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from . import events
+from .geometry import swing_foot_height
 from .phases.pushoff import single_support_pushoff_field
 from .phases.single_support import single_support_field
 from .status import Status
@@ -36,7 +39,7 @@ class Stance(NamedTuple):
     t: jax.Array  # time since liftoff [s]
     y: jax.Array  # [theta_s, theta_s', r, r', theta_n, theta_n'], shape (6,)
     extending: jax.Array  # bool: in SSP
-    armed: jax.Array  # bool: the heel-strike guard is armed
+    swing: jax.Array  # int: events.UNARMED / SCUFFING / ARMED
     done: jax.Array  # bool: struck or failed
     status: jax.Array  # int Status (OK while running or struck)
     extended: jax.Array  # bool: SSP happened during this stance
@@ -65,7 +68,7 @@ def stance_field(t, y, args):
     return jnp.where(extending, single_support_pushoff_field(t, y, p), single_support_field(t, y, p))
 
 
-def stance_guards(y, p, extending, armed):
+def stance_guards(y, p, extending, swing):
     """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
     inactive = jnp.asarray(_INACTIVE)
     push = jnp.where(extending | ~pushoff_possible(p), inactive, events.pushoff_guard(y, p))
@@ -74,7 +77,7 @@ def stance_guards(y, p, extending, armed):
         [
             events.fall_back_guard(y, p),
             events.stance_load_guard(y, p, extending),
-            events.swing_guard(y, p, armed),
+            events.swing_guard(y, p, swing),
             push,
             stop,
         ]
@@ -82,13 +85,18 @@ def stance_guards(y, p, extending, armed):
 
 
 def _first_event(t, y, args):
-    p, extending, armed = args
-    return jnp.min(stance_guards(y, p, extending, armed))
+    p, extending, swing = args
+    return jnp.min(stance_guards(y, p, extending, swing))
+
+
+def _armed(y, p):
+    """Swing phase once the swing leg has passed the vertical: scuffing or armed."""
+    return jnp.where(swing_foot_height(y, p.l) < 0, events.SCUFFING, events.ARMED).astype(jnp.int32)
 
 
 def _segment(p, config, t_max):
     def body(s: Stance, _):
-        g0 = stance_guards(s.y, p, s.extending, s.armed)
+        g0 = stance_guards(s.y, p, s.extending, s.swing)
         fell, flew = g0[FALL] <= 0, g0[LOAD] <= 0
         failed_now = ~s.done & (fell | flew)
         status = jnp.where(failed_now, jnp.where(fell, Status.FALL_BACK, Status.FLIGHT), s.status).astype(jnp.int32)
@@ -96,9 +104,9 @@ def _segment(p, config, t_max):
         push_now = running & ~s.extending & (g0[PUSH] <= 0)
         extending = s.extending | push_now
         pushoff_time = jnp.where(push_now & ~s.extended, s.t, s.pushoff_time)
-        armed = s.armed | (running & (g0[SWING] <= 0))
+        swing = jnp.where(running & (s.swing == events.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
 
-        args = (p, extending, armed)
+        args = (p, extending, swing)
         sol = config.solve(stance_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event)
         t_end, y_end = sol.ts[-1], sol.ys[-1]
         happened = running & (sol.result == diffrax.RESULTS.event_occurred)
@@ -108,9 +116,10 @@ def _segment(p, config, t_max):
         y_end = jnp.where(running & finite, y_end, s.y)
         t_end = jnp.where(running & finite, t_end, s.t)
 
-        which = jnp.argmin(stance_guards(y_end, p, extending, armed))
+        which = jnp.argmin(stance_guards(y_end, p, extending, swing))
         on = happened & finite
-        struck = on & (which == SWING) & armed
+        swung = on & (which == SWING)
+        struck = swung & (swing == events.ARMED)
         pushed = on & (which == PUSH)
         stopped = on & (which == STOP)
         status = jnp.select(
@@ -124,7 +133,9 @@ def _segment(p, config, t_max):
             t=t_end,
             y=y_next,
             extending=jnp.where(stopped, False, extending | pushed),
-            armed=armed | (on & (which == SWING)),
+            swing=jnp.where(
+                swung & (swing == events.UNARMED), _armed(y_end, p), jnp.where(swung, events.ARMED, swing)
+            ).astype(jnp.int32),
             done=s.done | failed_now | (running & (status != Status.OK)) | struck,
             status=status,
             extended=s.extended | push_now | pushed,
@@ -148,7 +159,7 @@ def single_support(y0, p, config, t_max, done):
         t=zero,
         y=y0,
         extending=jnp.asarray(False),
-        armed=jnp.asarray(False),
+        swing=jnp.asarray(events.UNARMED, jnp.int32),
         done=done,
         status=jnp.asarray(Status.OK, jnp.int32),
         extended=jnp.asarray(False),

@@ -1,0 +1,267 @@
+"""Gaits: period-P fixed points of the Poincare map, their stability, and finding them.
+
+A period-P gait is a fixed point of ``G^P``. ``fixed_point`` refines one by a safeguarded
+Newton iteration on ``F(q) = G^P(q) - q`` with the Jacobian by forward-mode autodiff through
+the map (events included); its stability is ``max |eig(DG^P)|`` (< 1: stable). One
+eigenvalue of DG is exactly zero: the swing leg's velocity is forgotten at each impact.
+``find_gait`` is what ``tcaacg walk`` does: iterate from a start until the walk settles, else
+search a coarse set of starts on the section, then refine with Newton (MODEL.md, "Finding
+gaits": basins are small).
+"""
+
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .events import time_scale
+from .liftoff import min_swing_angle
+from .poincare import DEFAULT_CONFIG, _step
+from .simulate import simulate
+from .solver import SolverConfig
+from .status import PUSHOFF_CLASS_NAMES, Status
+
+PERIODS = (1, 2, 4, 8)
+
+
+class FixedPoint(eqx.Module):
+    """Result of ``fixed_point`` (batched under vmap).
+
+    q: the refined state [theta_s', theta_n, theta_n'] (shape (3,)); residual: ``|G^P(q) - q|``
+    (max norm; inf where a step of the orbit fails); converged: residual <= tol and every step walked; iterations: Newton steps;
+    eigenvalues: of ``DG^P(q)`` (complex, (3,)); max_abs_eig: their largest modulus; status:
+    the first failing step's Status along the orbit (OK when it walks)."""
+
+    q: jax.Array
+    residual: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
+    eigenvalues: jax.Array
+    max_abs_eig: jax.Array
+    status: jax.Array
+
+
+def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
+    """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
+
+    def one(carry, _):
+        q, status = carry
+        q_next, info, _ = _step(q, params, config)
+        status = jnp.where(status == Status.OK, info.status, status)
+        return (q_next, status), None
+
+    (q_p, status), _ = jax.lax.scan(one, (q, jnp.asarray(Status.OK, jnp.int32)), length=period)
+    return q_p, status
+
+
+def fixed_point(
+    q0, params, period: int = 1, config: SolverConfig = DEFAULT_CONFIG, tol: float = 1e-9, max_iter: int = 30
+) -> FixedPoint:
+    """Newton's method for ``G^P(q) = q`` from ``q0``, with backtracking.
+
+    Each iteration solves ``(DG^P - I) dq = -(G^P(q) - q)`` and takes the longest of the steps
+    ``dq, dq/2, ..., dq/16`` that walks and reduces the residual; it stops when the residual is
+    below ``tol``, after ``max_iter`` iterations, or when no step helps. Jit/vmap-able; needs a
+    forward-mode config (the default)."""
+
+    def residual_and_jacobian(q):
+        def f(q):
+            q_p, status = return_map(q, params, period, config)
+            return q_p - q, (q_p - q, status)
+
+        jac, (res, status) = jax.jacfwd(f, has_aux=True)(q)
+        norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
+        return res, jac, status, norm
+
+    def line_search(q, dq, old_norm):
+        # Try dq, dq/2, ..., dq/16 until the residual drops; every trial carries its own
+        # residual and Jacobian, so the map is traced once for the whole solver.
+        def trial(s):
+            scale, _ = s
+            return scale / 2, residual_and_jacobian(q + scale * dq) + (q + scale * dq,)
+
+        def worse(s):
+            scale, out = s
+            return (out[3] >= old_norm) & (scale >= 1 / 16)
+
+        _, out = jax.lax.while_loop(worse, trial, (jnp.asarray(1.0), _blank(q)))
+        return out
+
+    def cond(c):
+        it, stuck, (res, jac, status, norm, q) = c
+        return (norm > tol) & (it < max_iter) & ~stuck
+
+    def body(c):
+        it, _, (res, jac, status, norm, q) = c
+        dq = jnp.linalg.solve(jac, -res)
+        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq))
+        new = line_search(q, dq, norm)
+        better = new[3] < norm
+        current = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), new, (res, jac, status, norm, q))
+        return it + 1, ~better, current
+
+    q0 = jnp.asarray(q0, jnp.float64)
+    # The first "line search" from q0 with dq = 0 accepts q0 itself against an infinite norm.
+    start = line_search(q0, jnp.zeros(3), jnp.inf)
+    iterations, _, (res, jac, status, norm, q) = jax.lax.while_loop(cond, body, (0, False, start))
+    eigenvalues = jnp.linalg.eigvals(jac + jnp.eye(3))
+    return FixedPoint(
+        q=q,
+        residual=norm,
+        converged=norm <= tol,
+        iterations=iterations,
+        eigenvalues=eigenvalues,
+        max_abs_eig=jnp.max(jnp.abs(eigenvalues)),
+        status=status,
+    )
+
+
+def _blank(q):
+    """Placeholder (residual, Jacobian, status, norm, q) of the right shapes for a carry."""
+    return (jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q)
+
+
+_fixed_point_jit = eqx.filter_jit(fixed_point)
+_fixed_points_batch = eqx.filter_jit(
+    lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
+)
+_walks_batch = eqx.filter_jit(
+    lambda qs, params, n, config: jax.vmap(lambda q: simulate(q, params, n, config))(qs)
+)
+
+
+def settled_period(qs: np.ndarray, tol: float) -> int:
+    """The smallest P in (1, 2, 4, 8) with ``|q[-1-i] - q[-1-i-P]| <= tol`` for the last P
+    states of a walk ``qs`` of shape (n, 3), or 0 if it has not settled."""
+    for period in PERIODS:
+        if len(qs) < 2 * period + 1:
+            break
+        if np.max(np.abs(qs[-period:] - qs[-2 * period : -period])) <= tol:
+            return period
+    return 0
+
+
+def default_start(params) -> np.ndarray:
+    """A liftoff state typical of real gaits (MODEL.md): theta_s' ~ 0.4 sqrt(g/l), the
+    stance leg starting at -0.3 rad, the swing leg leaving at theta_s' / 2 backwards."""
+    w = 0.4 / float(time_scale(params))
+    theta_n = float(np.arccos(np.cos(0.3) * float(params.l) / float(params.l + params.r0_eff)))
+    return np.array([w, theta_n, 0.6 * w])
+
+
+def coarse_starts(params, n: int = 7) -> np.ndarray:
+    """An ``n^3`` grid of liftoff states over the ranges where gaits lie (MODEL.md)."""
+    w = 1.0 / float(time_scale(params))
+    lo = float(min_swing_angle(params))
+    grid = np.meshgrid(
+        np.linspace(0.05, 0.6, n) * w, lo + np.linspace(0.01, 0.35, n), np.linspace(-0.6, 0.6, n) * w, indexing="ij"
+    )
+    return np.stack([g.ravel() for g in grid], axis=1)
+
+
+@dataclass
+class Gait:
+    """A walking gait of period ``period`` (0 when none was found): ``orbit`` holds its P
+    liftoff states, ``fixed_point`` the one with the smallest theta_s'; per-step quantities
+    are averaged over the period. ``status`` is ``"ok"`` or ``"no_gait"``."""
+
+    status: str
+    period: int = 0
+    fixed_point: list = field(default_factory=list)
+    orbit: list = field(default_factory=list)
+    max_abs_eig: float = float("nan")
+    eigenvalues: list = field(default_factory=list)
+    speed: float = float("nan")
+    mcot: float = float("nan")
+    step_length: float = float("nan")
+    step_time: float = float("nan")
+    pushoff_class: str = ""
+    residual: float = float("nan")
+    search: str = ""
+
+    def as_dict(self) -> dict:
+        out = {
+            "status": self.status,
+            "period": self.period,
+            "fixed_point": self.fixed_point,
+            "max_abs_eig": self.max_abs_eig,
+            "speed": self.speed,
+            "mcot": self.mcot,
+            "step_length": self.step_length,
+            "step_time": self.step_time,
+            "pushoff_class": self.pushoff_class,
+            "eigenvalues": [[float(np.real(e)), float(np.imag(e))] for e in self.eigenvalues],
+            "residual": self.residual,
+            "search": self.search,
+        }
+        if self.period > 1:
+            out["orbit"] = self.orbit
+        return out
+
+
+def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, search: str = "") -> Gait:
+    """Refine the period-P orbit through ``q`` by Newton and measure it."""
+    fp = _fixed_point_jit(jnp.asarray(q, jnp.float64), params, period, config)
+    if not bool(fp.converged):
+        return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
+    qs, infos = simulate(fp.q, params, period, config)
+    orbit = np.asarray(qs[:period])
+    first = int(np.argmin(orbit[:, 0]))
+    classes = [PUSHOFF_CLASS_NAMES[int(c)] for c in np.asarray(infos.pushoff_class)]
+    classes = classes[first:] + classes[:first]
+    return Gait(
+        status="ok",
+        period=period,
+        fixed_point=orbit[first].tolist(),
+        orbit=np.roll(orbit, -first, axis=0).tolist(),
+        max_abs_eig=float(fp.max_abs_eig),
+        eigenvalues=list(np.asarray(fp.eigenvalues)),
+        speed=float(np.mean(infos.speed)),
+        mcot=float(np.mean(infos.mcot)),
+        step_length=float(np.mean(infos.step_length)),
+        step_time=float(np.mean(infos.step_time)),
+        pushoff_class=classes[0] if len(set(classes)) == 1 else "/".join(classes),
+        residual=float(fp.residual),
+        search=search,
+    )
+
+
+def find_gait(
+    params, q0=None, n_steps: int = 150, grid: int = 7, tol: float = 1e-6, config: SolverConfig = DEFAULT_CONFIG
+) -> Gait:
+    """Find the walker's stable gait of period 1, 2, 4 or 8.
+
+    Walk ``n_steps`` from ``q0`` (default ``default_start``); if the walk settles (to ``tol``)
+    refine its orbit with Newton. Otherwise walk from each of ``grid^3`` coarse starts at once
+    (one vmapped batch) and refine the first settled orbit of the shortest period. If no walk
+    settles, Newton from the starts that kept walking finds period-1 fixed points; a stable one
+    is returned, otherwise ``status = "no_gait"``."""
+    q0 = default_start(params) if q0 is None else np.asarray(q0, np.float64)
+    qs, infos = simulate(jnp.asarray(q0), params, n_steps, config)
+    qs = np.asarray(qs)
+    if int(infos.status[-1]) == Status.OK and (period := settled_period(qs, tol)):
+        return describe(qs[-1], params, period, config, search="settled from the start state")
+
+    starts = coarse_starts(params, grid)
+    walks, winfos = _walks_batch(jnp.asarray(starts), params, n_steps, config)
+    walks, last = np.asarray(walks), np.asarray(winfos.status[:, -1])
+    periods = np.array([settled_period(w, tol) if s == Status.OK else 0 for w, s in zip(walks, last)])
+    for period in PERIODS:
+        hits = np.nonzero(periods == period)[0]
+        if len(hits):
+            gait = describe(walks[hits[0], -1], params, period, config, search=f"settled from {len(hits)} of {len(starts)} coarse starts")
+            if gait.status == "ok":
+                return gait
+
+    walked = np.asarray(winfos.status[:, 2]) == Status.OK
+    if walked.any():
+        fps = _fixed_points_batch(jnp.asarray(starts[walked]), params, 1, config)
+        good = np.asarray(fps.converged) & (np.asarray(fps.max_abs_eig) < 1)
+        if good.any():
+            q = np.asarray(fps.q)[np.argmax(good)]
+            return describe(q, params, 1, config, search="Newton from coarse starts")
+        unstable = int(np.sum(np.asarray(fps.converged)))
+        return Gait(status="no_gait", search=f"no walk settled; Newton found {unstable} unstable period-1 fixed points")
+    return Gait(status="no_gait", search="no coarse start walked three steps")

@@ -1,0 +1,137 @@
+"""Walks (many steps of the map) and the dense trajectory of one stride (paper Fig. 3 insets)."""
+
+from dataclasses import dataclass
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .energy import double_support_energy, single_support_energy
+from .phases.double_support import double_support_field, rear_leg
+from .phases.pushoff import impeding_force, propulsive_force
+from .poincare import DEFAULT_CONFIG, _step, check_state
+from .solver import SolverConfig
+from .stance import stance_field
+from .status import Status
+
+
+@eqx.filter_jit
+def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
+    """Walk ``n_steps`` steps from the liftoff state ``q0``.
+
+    Returns ``(qs, infos)``: ``qs`` of shape ``(n_steps + 1, 3)`` (``qs[0] = q0``) and a
+    ``StepInfo`` whose fields have shape ``(n_steps,)``. Once a step fails, its status repeats
+    for every later step and the state stays at the last good one."""
+
+    def one(q, _):
+        q_next, info, _ = _step(q, params, config)
+        return q_next, (q_next, info)
+
+    _, (qs, infos) = jax.lax.scan(one, jnp.asarray(q0, jnp.float64), length=n_steps)
+    return jnp.concatenate([jnp.asarray(q0, jnp.float64)[None], qs]), infos
+
+
+@eqx.filter_jit
+def _record(q, params, config):
+    return _step(q, params, config)
+
+
+@eqx.filter_jit
+def _dense(field, t0, t1, y0, args, n: int, config: SolverConfig):
+    ts = jnp.linspace(t0, t1, n)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        config.solver,
+        t0=t0,
+        t1=t1,
+        dt0=None,
+        y0=y0,
+        args=args,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=config.rtol, atol=config.atol),
+        max_steps=config.max_steps,
+    )
+    return sol.ts, sol.ys
+
+
+@dataclass(frozen=True)
+class Stride:
+    """One step from liftoff to the next liftoff, sampled densely (numpy arrays).
+
+    ``t`` [s] from liftoff; ``theta_s`` the stance leg of this step (the rear leg during double
+    support), ``theta_n`` the swing leg (the front leg during double support), ``r`` the stance
+    spring's extension [m]; ``F_p``, ``F_i`` the propulsive and impeding forces on the stance
+    spring [N] (single support only, NaN in double support); ``phase`` 0 = SS, 1 = SSP, 2 = DS;
+    ``energy`` [J] the mechanical energy each continuous phase conserves (``energy.py``).
+    Event times [s]: ``trigger_time`` (spring enabled, NaN if never in single support),
+    ``pushoff_time``, ``strike_time``, ``liftoff_time``.
+    """
+
+    t: np.ndarray
+    theta_s: np.ndarray
+    theta_n: np.ndarray
+    r: np.ndarray
+    F_p: np.ndarray
+    F_i: np.ndarray
+    phase: np.ndarray
+    energy: np.ndarray
+    trigger_time: float
+    pushoff_time: float
+    strike_time: float
+    liftoff_time: float
+    status: int
+    pushoff_class: int
+
+
+def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAULT_CONFIG) -> Stride:
+    """Dense trajectory of the step from liftoff state ``q`` (one walker, concrete inputs).
+
+    The step is first taken by the Poincare map, which locates every event; each segment
+    between events is then re-integrated with output at ``points_per_phase`` times."""
+    check_state(q, params)
+    q = jnp.asarray(q, jnp.float64)
+    _, info, rec = _record(q, params, config)
+    status = int(info.status)
+    parts = []
+    for i in range(config.max_segments):
+        t0, t1 = rec.segments.t0[i], rec.segments.t1[i]
+        if not float(t1) > float(t0):
+            continue
+        extending = rec.segments.extending[i]
+        ts, ys = _dense(stance_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config)
+        ys = np.asarray(ys)
+        force_p = np.asarray(jax.vmap(propulsive_force, (0, None))(jnp.asarray(ys), params))
+        force_i = np.asarray(jax.vmap(impeding_force, (0, None))(jnp.asarray(ys), params))
+        energy = np.asarray(jax.vmap(single_support_energy, (0, None))(jnp.asarray(ys), params))
+        phase = np.full(len(ts), int(extending))
+        parts.append((np.asarray(ts), ys[:, 0], ys[:, 4], ys[:, 2], force_p, force_i, phase, energy))
+    if status == Status.OK and float(rec.liftoff_time) > float(rec.strike_time):
+        ts, zs = _dense(
+            double_support_field, rec.strike_time, rec.liftoff_time, rec.ds_start, (params, rec.step_length),
+            points_per_phase, config,
+        )
+        w, r, _, _ = jax.vmap(rear_leg, (0, None, None))(zs, rec.step_length, params)
+        rear_angle = np.arctan2(np.asarray(w[:, 0]), np.asarray(w[:, 1]))
+        nan = np.full(len(ts), np.nan)
+        energy = np.asarray(jax.vmap(double_support_energy, (0, None, None))(zs, rec.step_length, params))
+        parts.append((np.asarray(ts), rear_angle, np.asarray(zs[:, 0]), np.asarray(r), nan, nan, np.full(len(ts), 2), energy))
+    columns = [np.concatenate(c) for c in zip(*parts)]
+    t, theta_s = columns[0], columns[1]
+    single = columns[6] < 2
+    margin = theta_s + float(params.trig)  # > 0 once the spring is enabled
+    enabled = np.nonzero(single & (margin > 0))[0]
+    trigger_time = float("nan")
+    if params.mode == "spring" and len(enabled):
+        j = enabled[0]
+        trigger_time = float(t[0]) if j == 0 else float(np.interp(0.0, margin[j - 1 : j + 1], t[j - 1 : j + 1]))
+    return Stride(
+        *columns,
+        trigger_time=trigger_time,
+        pushoff_time=float(info.pushoff_time),
+        strike_time=float(rec.strike_time),
+        liftoff_time=float(rec.liftoff_time),
+        status=status,
+        pushoff_class=int(info.pushoff_class),
+    )
