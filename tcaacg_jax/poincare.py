@@ -32,7 +32,7 @@ class StepInfo(eqx.Module):
     """What one step reports (scalars per walker; batched under vmap).
 
     status: ``Status`` code (0 = ok). On failure every other field is a finite placeholder
-        (zero) and ``q_next`` is the input state.
+        (zero) and ``q_next`` is the input state (its non-finite entries zeroed).
     step_length: toe-to-toe distance d at heel strike [m].
     step_time: liftoff-to-liftoff time T [s].
     speed: d / T [m/s].
@@ -160,7 +160,9 @@ def _step(q, p: Params, config: SolverConfig):
         strike_time=stance.t,
         liftoff_time=t_lift,
     )
-    return jnp.where(ok, q_next, q), info, record
+    # On failure the state stays put (zeros where the input itself was not finite).
+    placeholder = jnp.where(jnp.isfinite(q), q, 0.0)
+    return jnp.where(ok, q_next, placeholder), info, record
 
 
 @eqx.filter_jit

@@ -1,0 +1,52 @@
+"""Shared fixtures. JAX compile time dominates small tests, so every jitted function is
+compiled once per session: tests share parameter objects and configs (static fields are
+part of the compile key)."""
+
+import sys
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tcaacg_jax as tc
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+# The paper's sample point p2 (MODEL.md) and a start inside its small basin.
+P2 = dict(k=100.0, r0=0.11, trig=-0.25)
+P2_START = np.array([1.30, 0.55, 0.75])
+# Garcia et al. (1998) simplest walking model, in units of l and sqrt(l/g).
+GARCIA = dict(mode="passive", b=1.0, l=1.0, g=1.0, slope=0.009)
+GARCIA_START = np.array([0.2, 0.2, 0.18])
+
+
+@pytest.fixture(scope="session")
+def p2():
+    return tc.Params(**P2)
+
+
+@pytest.fixture(scope="session")
+def p2_gait(p2):
+    """The stable period-1 gait at p2 (FixedPoint)."""
+    fp = tc.fixed_point(jnp.asarray(P2_START), p2)
+    assert bool(fp.converged)
+    return fp
+
+
+@pytest.fixture(scope="session")
+def garcia():
+    return tc.Params(**GARCIA)
+
+
+@pytest.fixture(scope="session")
+def garcia_gait(garcia):
+    fp = tc.fixed_point(jnp.asarray(GARCIA_START), garcia)
+    assert bool(fp.converged)
+    return fp
+
+
+def params_dict(p: "tc.Params") -> dict:
+    """A scalar Params as the plain dict the scipy reference takes."""
+    names = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
+    return {**{n: float(getattr(p, n)) for n in names}, "mode": p.mode}

@@ -1,0 +1,44 @@
+"""``tcaacg walk``: finds and prints the gait, as text, JSON and a stride plot; and the
+stride data behind the plot (the paper's Fig. 3 insets)."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import P2
+
+import tcaacg_jax as tc
+from tcaacg_jax.cli import main
+
+KEYS = {"status", "period", "fixed_point", "max_abs_eig", "speed", "mcot", "step_length", "step_time", "pushoff_class"}
+
+
+def test_walk_json_reports_the_p2_gait(capsys, tmp_path, p2_gait):
+    plot = tmp_path / "stride.png"
+    code = main(["walk", "--k", "100", "--r0", "0.11", "--trig", "-0.25", "--q0", "1.30,0.55,0.75", "--json", "--plot", str(plot)])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and KEYS <= set(out)
+    assert out["status"] == "ok" and out["period"] == 1 and out["pushoff_class"] == "ext"
+    np.testing.assert_allclose(out["fixed_point"], np.asarray(p2_gait.q), atol=1e-8)
+    assert out["max_abs_eig"] == pytest.approx(float(p2_gait.max_abs_eig), abs=1e-6) and out["max_abs_eig"] < 1
+    assert out["mcot"] == pytest.approx(0.5 * P2["k"] * P2["r0"] ** 2 / (9.81 * out["step_length"]), rel=1e-12)
+    assert out["speed"] == pytest.approx(out["step_length"] / out["step_time"], rel=1e-12)
+    assert plot.stat().st_size > 10_000
+
+
+def test_walk_text_output_and_bad_parameter(capsys):
+    assert main(["walk", "--k", "-5"]) == 2
+    assert "parameter k" in capsys.readouterr().err
+
+
+def test_stride_phases_and_events(p2, p2_gait):
+    s = tc.stride(np.asarray(p2_gait.q), p2)
+    assert s.t[0] == 0.0 and s.t[-1] == pytest.approx(s.liftoff_time)
+    assert np.all(np.diff(s.t) >= 0)
+    # the spring is enabled where theta_s = -trig, and (F_p > F_i already) pushes at once
+    assert np.interp(s.trigger_time, s.t[s.phase < 2], s.theta_s[s.phase < 2]) == pytest.approx(0.25, abs=1e-6)
+    assert s.pushoff_time == pytest.approx(s.trigger_time, abs=1e-6)
+    ssp = s.phase == 1
+    assert s.t[ssp].min() == pytest.approx(s.pushoff_time) and s.t[ssp].max() == pytest.approx(s.strike_time)
+    assert np.all(s.F_p[ssp] >= 0) and s.r[-1] == pytest.approx(P2["r0"], abs=1e-9)
+    assert np.all(np.isnan(s.F_p[s.phase == 2]))

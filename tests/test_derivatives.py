@@ -1,0 +1,69 @@
+"""The map's Jacobian by autodiff, forward and reverse mode, agrees with central finite
+differences, event times moving with the state included."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tcaacg_jax as tc
+
+# Tight tolerances so that finite differences resolve 1e-6 relative.
+FORWARD = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
+REVERSE = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14, adjoint="reverse")
+
+
+def central_difference(f, q, h=1e-4):
+    """Fourth-order central differences (five-point stencil), column by column: the
+    second-order ones need h ~ 1e-5 here, where truncation is already 1e-6 relative."""
+    cols = []
+    for j in range(3):
+        e = jnp.zeros(3).at[j].set(h)
+        cols.append((-f(q + 2 * e) + 8 * f(q + e) - 8 * f(q - e) + f(q - 2 * e)) / (12 * h))
+    return jnp.stack(cols, axis=1)
+
+
+@pytest.fixture(scope="module")
+def walking_points(p2, p2_gait):
+    post = p2.replace(trig=-0.5, r0=0.06)  # post-collision pushoff
+    fp_post = tc.fixed_point(jnp.array([0.9, 0.4, 0.6]), post)
+    return [
+        (p2_gait.q, p2),  # pushoff in single support (ext)
+        (p2_gait.q + jnp.array([0.01, 0.002, -0.05]), p2),
+        (fp_post.q, post),
+    ]
+
+
+def test_forward_jacobian_matches_finite_differences(walking_points):
+    for q, p in walking_points:
+        f = jax.jit(lambda q: tc.poincare_map(q, p, FORWARD)[0])
+        jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
+        fd = central_difference(f, q)
+        scale = np.max(np.abs(np.asarray(fd)))
+        np.testing.assert_allclose(np.asarray(jac), np.asarray(fd), rtol=0, atol=1e-6 * scale)
+
+
+def test_reverse_jacobian_matches_forward(walking_points):
+    q, p = walking_points[0]
+    jac_fwd = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
+    jac_rev = jax.jacrev(lambda q: tc.poincare_map(q, p, REVERSE)[0])(q)
+    np.testing.assert_allclose(np.asarray(jac_rev), np.asarray(jac_fwd), rtol=0, atol=1e-8)
+
+
+def test_gradient_of_step_time_includes_moving_events(walking_points):
+    # The step time is a sum of event times; its derivative exists only through them.
+    q, p = walking_points[0]
+
+    def step_time(q):
+        return tc.poincare_map(q, p, FORWARD)[1].step_time
+
+    grad = jax.jacfwd(step_time)(q)
+    fd = central_difference(lambda q: jnp.atleast_1d(step_time(q)), q)[0]
+    np.testing.assert_allclose(np.asarray(grad), np.asarray(fd), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd))))
+    assert float(jnp.max(jnp.abs(grad))) > 0.01
+
+
+def test_map_has_rank_two(walking_points):
+    q, p = walking_points[0]
+    jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
+    assert np.min(np.abs(np.linalg.eigvals(np.asarray(jac)))) < 1e-8

@@ -1,0 +1,96 @@
+"""Exact checks any correct implementation passes (MODEL.md, "Exact checks"), and the
+published simplest-walking-model gait (Garcia et al. 1998)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import P2
+
+import tcaacg_jax as tc
+from tcaacg_jax.liftoff import stance_start
+
+
+@pytest.fixture(scope="module")
+def p2_stride(p2, p2_gait):
+    return tc.stride(np.asarray(p2_gait.q), p2)
+
+
+def test_each_continuous_phase_conserves_its_energy(p2_stride):
+    s = p2_stride
+    assert set(np.unique(s.phase)) == {0, 1, 2}  # SS, SSP and DS all occur at p2
+    for phase in (0, 1, 2):
+        e = s.energy[s.phase == phase]
+        assert np.max(np.abs(e - e[0])) / abs(e[0]) <= 1e-9
+
+
+def test_energy_put_in_equals_impact_loss_at_a_period_1_gait(p2, p2_gait):
+    _, info = tc.poincare_map(p2_gait.q, p2)
+    energy_in = 0.5 * P2["k"] * P2["r0"] ** 2
+    assert float(info.energy_in) == pytest.approx(energy_in, rel=1e-15)
+    assert float(info.stop_loss) == 0.0
+    assert abs(float(info.impact_loss) - energy_in) / energy_in <= 1e-8
+
+
+def test_step_energy_balance_holds_away_from_the_gait(p2, p2_gait):
+    # hip energy at the next liftoff - at this one = energy in - impact loss - stop loss
+    q = p2_gait.q + jnp.array([0.002, 0.0, 0.05])
+    q_next, info = tc.poincare_map(q, p2)
+    assert int(info.status) == tc.Status.OK
+
+    def hip(q):
+        y0, _ = stance_start(q, p2)
+        return float(tc.hip_energy(y0[0], y0[1], p2.l, p2))
+
+    change = hip(q_next) - hip(q)
+    budget = float(info.energy_in - info.impact_loss - info.stop_loss)
+    assert abs(change - budget) <= 1e-9 * hip(q)  # relative to the hip's energy (~10 J)
+
+
+def test_post_collision_pushoff_velocity_is_eq3(p2):
+    # trig = -0.5: the spring is never enabled in single support, so it is released at the
+    # collision from r = r' = 0 (post-collision pushoff).
+    p = p2.replace(trig=-0.5, r0=0.06)
+    fp = tc.fixed_point(jnp.array([0.9, 0.4, 0.6]), p)
+    assert bool(fp.converged)
+    _, info = tc.poincare_map(fp.q, p)
+    assert int(info.pushoff_class) == tc.PushoffClass.NONE
+    from tcaacg_jax.poincare import _step
+
+    _, _, record = _step(fp.q, p, tc.SolverConfig())
+    y = record.strike_state
+    assert float(y[2]) == 0.0 and float(y[3]) == 0.0
+    hit = tc.heel_strike(y, p, extending=jnp.asarray(False))
+    expected = tc.post_collision_spring_rate(1.0, y[1], y[0] - y[4])
+    assert float(hit.dr) > 0
+    assert float(hit.dr) == pytest.approx(float(expected), rel=1e-12)
+
+
+def test_simplest_walking_model_matches_garcia_1998(garcia_gait):
+    # r0 = 0: liftoff is heel strike; Garcia's stance angle is -theta_s = theta_n, his rate -theta_s'.
+    q = np.asarray(garcia_gait.q)
+    assert q[1] == pytest.approx(0.20031090049483, abs=1e-8)
+    assert -q[0] == pytest.approx(-0.19983247291764, abs=1e-8)
+    assert q[1] == pytest.approx(0.2003, abs=5e-5) and -q[0] == pytest.approx(-0.1998, abs=5e-5)  # 4 digits
+    eig = np.sort_complex(np.asarray(garcia_gait.eigenvalues))
+    nonzero = eig[np.abs(eig) > 1e-6]
+    np.testing.assert_allclose(np.sort_complex(nonzero), [-0.1901 - 0.5576j, -0.1901 + 0.5576j], atol=1e-2)
+    assert np.min(np.abs(eig)) < 1e-9  # the swing leg's velocity is forgotten at impact
+
+
+def test_simplest_walking_model_step_time_and_swing_rate(garcia, garcia_gait):
+    _, info = tc.poincare_map(garcia_gait.q, garcia)
+    assert float(info.step_time) == pytest.approx(3.88246, abs=1e-4)
+    # Garcia's swing rate just after heel strike, phi' = (1 - cos 2 theta) theta', in his frame:
+    # theta_G = -theta_s, phi_G = theta_G + theta_n (the inter-leg angle).
+    theta, rate_g = float(garcia_gait.q[1]), -float(garcia_gait.q[0])
+    phi_rate_g = rate_g + float(garcia_gait.q[2])
+    assert phi_rate_g == pytest.approx((1 - np.cos(2 * theta)) * rate_g, rel=1e-9)
+
+
+def test_impulsive_pushoff_gait_balances_energy():
+    p = tc.Params(mode="impulsive", energy=0.605)
+    fp = tc.fixed_point(jnp.array([1.88, 0.529, 0.923]), p)
+    assert bool(fp.converged)
+    _, info = tc.poincare_map(fp.q, p)
+    assert abs(float(info.impact_loss) - 0.605) / 0.605 <= 1e-8
+    assert int(info.pushoff_class) == tc.PushoffClass.NONE
