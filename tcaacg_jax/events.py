@@ -12,8 +12,8 @@ import jax.numpy as jnp
 
 from .geometry import swing_foot_height
 from .phases.double_support import front_leg_load, rear_leg
-from .phases.pushoff import impeding_force, propulsive_force, spring_force
-from .phases.single_support import rigid_stance_load
+from .phases.pushoff import impeding_force, propulsive_force
+from .phases.single_support import stance_load
 
 
 def time_scale(p):
@@ -29,8 +29,7 @@ def fall_back_guard(y, p):
 def stance_load_guard(y, p, extending):
     """Stance-leg load over m_b g: the rigid-leg load in SS; in SSP the spring force, which
     reaches zero when the spring is spent (r = r0). Either zero is a ``flight`` failure."""
-    load = jnp.where(extending, spring_force(y[2], p), rigid_stance_load(y, p))
-    return load / (p.m_b * p.g)
+    return stance_load(y, p, extending) / (p.m_b * p.g)
 
 
 def pushoff_guard(y, p):

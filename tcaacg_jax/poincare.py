@@ -214,9 +214,16 @@ def poincare_map(q, params: Params, config: SolverConfig = DEFAULT_CONFIG):
 
 
 @eqx.filter_jit
-def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG):
+def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: int = 128):
     """The map over a batch: ``qs`` of shape ``(n, 3)``, ``params`` of shape ``(n,)``.
 
-    One vmapped, jitted program; a member that fails carries its status and the others are
-    unaffected."""
-    return jax.vmap(lambda q, p: _map_jit(q, p, config))(qs, params)
+    One jitted program that vmaps over chunks of ``chunk`` members in turn (``lax.map``):
+    a vmapped solve runs its members in lockstep until the slowest finishes, and chunks of
+    ~128 keep that waste and the working set small (measured in ``benchmarks/bench_map.py``).
+    A member that fails carries its status and the others are unaffected."""
+    n = qs.shape[0]
+    size = min(chunk, n)
+    pad = -n % size  # pad with copies of the first member: one chunk shape, one compile
+    padded = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), (qs, params))
+    out = jax.lax.map(lambda a: _map_jit(a[0], a[1], config), padded, batch_size=size)
+    return jax.tree_util.tree_map(lambda x: x[:n], out)

@@ -13,7 +13,7 @@ from .phases.double_support import double_support_field, rear_leg
 from .phases.pushoff import impeding_force, propulsive_force
 from .poincare import DEFAULT_CONFIG, _step, check_state
 from .solver import SolverConfig
-from .stance import stance_field
+from .phases.single_support import single_support_field
 from .status import Status
 
 
@@ -100,7 +100,7 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
         if not float(t1) > float(t0):
             continue
         extending = rec.segments.extending[i]
-        ts, ys = _dense(stance_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config)
+        ts, ys = _dense(single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config)
         ys = np.asarray(ys)
         force_p = np.asarray(jax.vmap(propulsive_force, (0, None))(jnp.asarray(ys), params))
         force_i = np.asarray(jax.vmap(impeding_force, (0, None))(jnp.asarray(ys), params))

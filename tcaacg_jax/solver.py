@@ -1,9 +1,10 @@
 """Numerical settings of every phase solve, as one static (hashable) configuration."""
 
 import diffrax
-import jax.numpy as jnp
 import equinox as eqx
-import optimistix as optx
+import jax.numpy as jnp
+
+from .rootfind import Illinois
 
 
 class SolverConfig(eqx.Module):
@@ -13,8 +14,8 @@ class SolverConfig(eqx.Module):
         solver: a diffrax adaptive solver (default ``Dopri8``: at rtol 1e-10 it takes far
             fewer steps than Tsit5 on this model).
         rtol, atol: step-size controller tolerances (default 1e-10, 1e-12).
-        event_tol: tolerance of the event-time root find (bisection) [s], and of the
-            guard's value there.
+        event_tol: tolerance of the event-time root find (``rootfind.Illinois``) [s]; the
+            guard's value there is below a tenth of it.
         max_steps: solver steps allowed per phase segment.
         max_segments: single-support segments per step (each ends at an event: pushoff,
             heel-strike arming, spring stop, ...). Three suffice for an ordinary step.
@@ -55,11 +56,8 @@ class SolverConfig(eqx.Module):
         from > 0)."""
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
         event = diffrax.Event(
-            lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.inf),
-            # Bisection, not Newton: it needs only signs, so it is safe at a kink of a min of
-            # guards and never diverges; the event time's derivative comes from the
-            # implicit function theorem either way.
-            root_finder=optx.Bisection(rtol=self.event_tol, atol=self.event_tol, flip=True),
+            lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.maximum(guard(t, y, args), 1.0)),
+            root_finder=Illinois(rtol=self.event_tol, atol=self.event_tol, ftol=0.1 * self.event_tol),
             direction=False,
         )
         return diffrax.diffeqsolve(

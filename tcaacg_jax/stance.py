@@ -22,10 +22,10 @@ from typing import NamedTuple
 import diffrax
 import jax
 import jax.numpy as jnp
+from equinox.internal import unvmap_any
 
 from . import events
 from .geometry import swing_foot_height
-from .phases.pushoff import single_support_pushoff_field
 from .phases.single_support import single_support_field
 from .status import Status
 
@@ -62,12 +62,6 @@ def pushoff_possible(p):
     return (p.r0 > 0) if p.mode == "spring" else jnp.asarray(False)
 
 
-def stance_field(t, y, args):
-    """SS or SSP vector field, by the segment's fixed mode."""
-    p, extending, _ = args
-    return jnp.where(extending, single_support_pushoff_field(t, y, p), single_support_field(t, y, p))
-
-
 def stance_guards(y, p, extending, swing):
     """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
     inactive = jnp.asarray(_INACTIVE)
@@ -96,6 +90,14 @@ def _armed(y, p):
 
 def _segment(p, config, t_max):
     def body(s: Stance, _):
+        # Skip the whole segment once every member of the batch is done (the segment count
+        # is a fixed bound; most steps need three or four).
+        return jax.lax.cond(unvmap_any(~s.done), integrate, skip, s)
+
+    def skip(s: Stance):
+        return s, Segment(t0=s.t, t1=s.t, y0=s.y, extending=s.extending)
+
+    def integrate(s: Stance):
         g0 = stance_guards(s.y, p, s.extending, s.swing)
         fell, flew = g0[FALL] <= 0, g0[LOAD] <= 0
         failed_now = ~s.done & (fell | flew)
@@ -107,7 +109,7 @@ def _segment(p, config, t_max):
         swing = jnp.where(running & (s.swing == events.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
 
         args = (p, extending, swing)
-        sol = config.solve(stance_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event)
+        sol = config.solve(single_support_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event)
         t_end, y_end = sol.ts[-1], sol.ys[-1]
         happened = running & (sol.result == diffrax.RESULTS.event_occurred)
         timed_out = running & (sol.result == diffrax.RESULTS.successful)

@@ -1,16 +1,10 @@
-"""Single support pushoff (SSP): the released ankle spring extends the stance leg.
+"""The ankle spring and the forces that decide when it pushes (MODEL.md, "Phases" 2).
 
-State ``y = [theta_s, w_s, r, dr, theta_n, w_n]``, stance length ``L = l + r``, spring force
-``F = k (r0 - r)`` which is also the stance load N (MODEL.md, "Phases" 3):
-
-    r''       = F / m_b + L theta_s'^2 - g cos(theta_s + gamma)
-    theta_s'' = (g sin(theta_s + gamma) - 2 r' theta_s') / L
-    theta_n'' = F / (m_b b) sin(theta_s - theta_n)
+The spring is enabled once ``-theta_s < trig``; pushoff starts when, enabled, the propulsive
+force beats the impeding one, ``F_p > F_i`` (then ``r'' > 0`` at ``r = 0``).
 """
 
 import jax.numpy as jnp
-
-from .single_support import swing_leg_acceleration
 
 
 def spring_force(r, p):
@@ -27,15 +21,3 @@ def propulsive_force(y, p):
 def impeding_force(y, p):
     """``F_i = m_b g cos(theta_s + gamma)`` [N]: the radial part of gravity."""
     return p.m_b * p.g * jnp.cos(y[0] + p.slope)
-
-
-def single_support_pushoff_field(t, y, p):
-    """``dy/dt`` of single support pushoff."""
-    del t
-    theta_s, dtheta_s, r, dr, theta_n, dtheta_n = y
-    force = spring_force(r, p)
-    length = p.l + r
-    ddr = force / p.m_b + length * dtheta_s**2 - p.g * jnp.cos(theta_s + p.slope)
-    ddtheta_s = (p.g * jnp.sin(theta_s + p.slope) - 2.0 * dr * dtheta_s) / length
-    ddtheta_n = swing_leg_acceleration(theta_s, theta_n, force, p)
-    return jnp.stack([dtheta_s, ddtheta_s, dr, ddr, dtheta_n, ddtheta_n])

@@ -1,32 +1,44 @@
-"""Single support (SS): rigid stance leg of length l, spring latched (r = dr = 0).
+"""Single support, with the ankle spring latched (SS) or extending (SSP).
 
-In the epsilon-leg limit only the hip mass carries inertia (MODEL.md, "Phases" 1):
+State ``y = [theta_s, theta_s', r, r', theta_n, theta_n']``, stance length ``L = l + r``. In
+the epsilon-leg limit only the hip mass carries inertia (MODEL.md, "Phases" 1 and 3).
 
-    theta_s'' = (g / l) sin(theta_s + gamma)
-    N         = m_b (g cos(theta_s + gamma) - l theta_s'^2)      (axial load, compression > 0)
-    theta_n'' = N / (m_b b) sin(theta_s - theta_n)                (swing leg, a pendulum of
-                                                                   length b on the hip)
+SSP: the released spring pushes with ``F = k (r0 - r)``, which is also the stance load N:
+
+    r''       = F / m_b + L theta_s'^2 - g cos(theta_s + gamma)
+    theta_s'' = (g sin(theta_s + gamma) - 2 r' theta_s') / L
+
+SS: the spring is latched at ``r = r' = 0``, so ``r'' = 0`` and the same equation gives
+``theta_s'' = (g/l) sin(theta_s + gamma)``; the load is the rigid leg's constraint force
+``N = m_b (g cos(theta_s + gamma) - l theta_s'^2)``.
+
+Both: the swing leg is a pendulum of length b hanging from the hip, which the stance leg
+pushes with N along u(theta_s):  ``theta_n'' = N / (m_b b) sin(theta_s - theta_n)``.
 """
 
 import jax.numpy as jnp
 
-
-def swing_leg_acceleration(theta_s, theta_n, load, p):
-    """``theta_n'' = N / (m_b b) sin(theta_s - theta_n)``: the swing leg hangs from the hip,
-    which the stance leg pushes with force N along u(theta_s)."""
-    return load / (p.m_b * p.b) * jnp.sin(theta_s - theta_n)
+from .pushoff import spring_force
 
 
 def rigid_stance_load(y, p):
-    """Axial load of the rigid stance leg on the hip, ``m_b (g cos(theta_s+gamma) - l w^2)`` [N]."""
+    """Axial load of the latched (rigid) stance leg on the hip [N]."""
     return p.m_b * (p.g * jnp.cos(y[0] + p.slope) - p.l * y[1] ** 2)
 
 
-def single_support_field(t, y, p):
-    """``dy/dt`` of single support for ``y = [theta_s, w_s, r, dr, theta_n, w_n]`` (r, dr frozen)."""
+def stance_load(y, p, extending):
+    """Axial load N of the stance leg on the hip [N] (compression > 0)."""
+    return jnp.where(extending, spring_force(y[2], p), rigid_stance_load(y, p))
+
+
+def single_support_field(t, y, args):
+    """``dy/dt`` in single support; ``args = (params, extending, ...)``: SSP if extending."""
     del t
-    theta_s, dtheta_s, _, _, theta_n, dtheta_n = y
-    ddtheta_s = p.g / p.l * jnp.sin(theta_s + p.slope)
-    ddtheta_n = swing_leg_acceleration(theta_s, theta_n, rigid_stance_load(y, p), p)
-    zero = jnp.zeros_like(theta_s)
-    return jnp.stack([dtheta_s, ddtheta_s, zero, zero, dtheta_n, ddtheta_n])
+    p, extending = args[0], args[1]
+    theta_s, dtheta_s, r, dr, theta_n, dtheta_n = y
+    load = stance_load(y, p, extending)
+    length = p.l + r
+    ddr = jnp.where(extending, load / p.m_b + length * dtheta_s**2 - p.g * jnp.cos(theta_s + p.slope), 0.0)
+    ddtheta_s = (p.g * jnp.sin(theta_s + p.slope) - 2.0 * dr * dtheta_s) / length
+    ddtheta_n = load / (p.m_b * p.b) * jnp.sin(theta_s - theta_n)
+    return jnp.stack([dtheta_s, ddtheta_s, dr, ddr, dtheta_n, ddtheta_n])
