@@ -22,7 +22,7 @@ from reference_scipy import reference_step  # noqa: E402
 
 import tcaacg_jax as tc  # noqa: E402
 
-RTOL, ATOL = 1e-10, 1e-12
+RTOL, ATOL = 1e-11, 1e-12  # the package default
 Q_GAIT = np.array([1.30770182, 0.55011335, 0.75107535])
 
 

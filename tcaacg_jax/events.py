@@ -41,12 +41,13 @@ def pushoff_guard(y, p):
     return jnp.maximum(enabled, overcome)
 
 
-def compressed_stop_guard(r, dr, p):
-    """``max(r, sqrt(l/g) dr) / l``: zero when the spring returns to r = 0 *moving down*.
+def compressed_stop_guard(r, p):
+    """``r / l``: zero when the spring returns to its compressed stop.
 
-    Pushoff (and post-collision double support) starts at r = 0 with dr >= 0; the dr term keeps
-    the guard clearly positive then, so the start is not taken for a return to the stop."""
-    return jnp.maximum(r, time_scale(p) * dr) / p.l
+    Pushoff (and post-collision double support) starts at r = 0 moving up; ``SolverConfig.solve``
+    counts a guard's value at the start of a solve as positive, so the start is not taken for a
+    return to the stop."""
+    return r / p.l
 
 
 UNARMED, SCUFFING, ARMED = 0, 1, 2
@@ -71,8 +72,7 @@ def liftoff_guard(z, d, p):
 
 def rear_stop_guard(z, d, p):
     """The rear spring back at its compressed stop in double support (``stall``)."""
-    _, r, dr, _ = rear_leg(z, d, p)
-    return compressed_stop_guard(r, dr, p)
+    return compressed_stop_guard(rear_leg(z, d, p)[1], p)
 
 
 def front_load_guard(z, d, p):

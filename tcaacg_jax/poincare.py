@@ -98,7 +98,13 @@ def _step(q, p: Params, config: SolverConfig):
 
     args = (p, hit.d)
     sol = config.solve(
-        double_support_field, stance.t, jnp.where(in_ds, t_max, stance.t), hit.z, args, _double_support_guard
+        double_support_field,
+        stance.t,
+        jnp.where(in_ds, t_max, stance.t),
+        hit.z,
+        args,
+        _double_support_guard,
+        config.spring_dtmax(p),
     )
     t_lift, z_lift = sol.ts[-1], sol.ys[-1]
     happened = sol.result == diffrax.RESULTS.event_occurred

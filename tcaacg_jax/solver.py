@@ -13,7 +13,8 @@ class SolverConfig(eqx.Module):
     Attributes:
         solver: a diffrax adaptive solver (default ``Dopri8``: at rtol 1e-10 it takes far
             fewer steps than Tsit5 on this model).
-        rtol, atol: step-size controller tolerances (default 1e-10, 1e-12).
+        rtol, atol: step-size controller tolerances (default 1e-11, 1e-12: at 1e-10 the
+            double-support energy drifts ~1e-9 relative over a stride).
         event_tol: tolerance of the event-time root find (``rootfind.Illinois``) [s]; the
             guard's value there is below a tenth of it.
         max_steps: solver steps allowed per phase segment.
@@ -21,18 +22,23 @@ class SolverConfig(eqx.Module):
             heel-strike arming, spring stop, ...). Three suffice for an ordinary step.
         max_step_time: bound on a step's duration in units of sqrt(l/g); a step that has not
             struck by then fails with ``no_strike`` (``stall`` in double support).
+        spring_steps: while the spring acts (SSP, double support) a step is at most
+            1/spring_steps of the spring's period ``2 pi sqrt(m_b/k)``: a stiff spring can
+            bounce r briefly through its stop (r < 0) between two steps, and a longer step
+            would miss that event.
         adjoint: ``"forward"`` (``diffrax.ForwardMode``: ``jax.jacfwd``, ``jax.jvp`` and the
             forward-mode Newton solvers) or ``"reverse"`` (``RecursiveCheckpointAdjoint``:
             ``jax.grad``, ``jax.jacrev``).
     """
 
     solver: diffrax.AbstractAdaptiveSolver = eqx.field(static=True, default_factory=diffrax.Dopri8)
-    rtol: float = eqx.field(static=True, default=1e-10)
+    rtol: float = eqx.field(static=True, default=1e-11)
     atol: float = eqx.field(static=True, default=1e-12)
     event_tol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=2048)
     max_segments: int = eqx.field(static=True, default=8)
     max_step_time: float = eqx.field(static=True, default=10.0)
+    spring_steps: int = eqx.field(static=True, default=16)
     adjoint: str = eqx.field(static=True, default="forward")
 
     def __check_init__(self):
@@ -45,7 +51,7 @@ class SolverConfig(eqx.Module):
             if not getattr(self, name) >= 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
-    def solve(self, field, t0, t1, y0, args, guard):
+    def solve(self, field, t0, t1, y0, args, guard, dtmax=None):
         """Integrate ``field`` from t0 towards t1, stopping at the first downward zero of
         ``guard(t, y, args)``; ``t1 == t0`` is a no-op (used for finished batch members).
 
@@ -53,7 +59,11 @@ class SolverConfig(eqx.Module):
         at t0 counts as positive: a segment that starts at the root of the previous event
         (the guard is then +-1e-16) would otherwise, if rounding made it <= 0, hide a
         crossing of any other guard in the first step (diffrax only fires on a sign change
-        from > 0)."""
+        from > 0).
+
+        Events are detected by the guard's sign at step ends, so an excursion shorter than a
+        step goes unseen; ``dtmax`` bounds the step where that matters (the spring's
+        oscillation, see ``spring_dtmax``)."""
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
         event = diffrax.Event(
             lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.maximum(guard(t, y, args), 1.0)),
@@ -69,8 +79,12 @@ class SolverConfig(eqx.Module):
             y0=y0,
             args=args,
             event=event,
-            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
+            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=dtmax),
             max_steps=self.max_steps,
             adjoint=adjoint,
             throw=False,
         )
+
+    def spring_dtmax(self, p):
+        """Longest solver step while the spring acts [s]."""
+        return 2 * jnp.pi * jnp.sqrt(p.m_b / p.k) / self.spring_steps

@@ -66,7 +66,7 @@ def stance_guards(y, p, extending, swing):
     """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
     inactive = jnp.asarray(_INACTIVE)
     push = jnp.where(extending | ~pushoff_possible(p), inactive, events.pushoff_guard(y, p))
-    stop = jnp.where(extending, events.compressed_stop_guard(y[2], y[3], p), inactive)
+    stop = jnp.where(extending, events.compressed_stop_guard(y[2], p), inactive)
     return jnp.stack(
         [
             events.fall_back_guard(y, p),
@@ -109,7 +109,8 @@ def _segment(p, config, t_max):
         swing = jnp.where(running & (s.swing == events.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
 
         args = (p, extending, swing)
-        sol = config.solve(single_support_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event)
+        dtmax = jnp.where(extending, config.spring_dtmax(p), t_max)
+        sol = config.solve(single_support_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event, dtmax)
         t_end, y_end = sol.ts[-1], sol.ys[-1]
         happened = running & (sol.result == diffrax.RESULTS.event_occurred)
         timed_out = running & (sol.result == diffrax.RESULTS.successful)
