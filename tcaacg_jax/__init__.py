@@ -4,6 +4,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from .attractor import Attractor, attractor, attractors_batch  # noqa: E402
 from .energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
 from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
 from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
@@ -16,6 +17,7 @@ from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, sta
 __version__ = "0.1.0"
 
 __all__ = [
+    "Attractor",
     "FixedPoint",
     "Gait",
     "MODES",
@@ -27,6 +29,8 @@ __all__ = [
     "Status",
     "StepInfo",
     "Stride",
+    "attractor",
+    "attractors_batch",
     "check_state",
     "double_support_energy",
     "find_gait",

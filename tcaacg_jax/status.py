@@ -17,6 +17,7 @@ class Status(enum.IntEnum):
     NONFINITE = 6  # a non-finite number appeared (bad input state or a diverging solve)
     SOLVER = 7  # the ODE solver failed (max_steps reached, step size collapsed)
     INVALID_STATE = 8  # the start state is not on the Poincare section
+    APERIODIC = 9  # (attractor search) walks, but settles to no period in 1, 2, 4, 8
 
 
 STATUS_NAMES = tuple(s.name.lower() for s in Status)

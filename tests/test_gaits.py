@@ -1,0 +1,91 @@
+"""Fixed points of G^P and the attractor search: Newton's convergence, period-2 orbits, and the
+simplest walking model's period doubling (Garcia et al. 1998)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import GARCIA, GARCIA_START
+
+import tcaacg_jax as tc
+
+
+def garcia_at(slope):
+    return tc.Params(**{**GARCIA, "slope": slope})
+
+
+@pytest.fixture(scope="module")
+def garcia_branch():
+    """Period-1 fixed points of the simplest walker from gamma = 0.009 to 0.017 by continuation."""
+    slopes = np.round(np.arange(0.009, 0.0171, 0.001), 4)
+    q, out = jnp.asarray(GARCIA_START), {}
+    for slope in slopes:
+        fp = tc.fixed_point(q, garcia_at(slope))
+        assert bool(fp.converged), slope
+        out[float(slope)] = fp
+        q = fp.q
+    return out
+
+
+def test_newton_converges_quadratically(p2, p2_gait):
+    # One Newton step from q* + d leaves a residual ~ |d|^2: ten times closer, a hundred times smaller.
+    direction = jnp.array([1.0, 0.2, -3.0])
+    after = [float(tc.fixed_point(p2_gait.q + h * direction, p2, max_iter=1, tol=0.0).residual) for h in (1e-3, 1e-4)]
+    assert after[0] < 1e-4
+    assert after[0] / after[1] > 50  # quadratic (100), not linear (10)
+
+
+def test_attractor_recovers_the_p2_gait(p2, p2_gait):
+    a = tc.attractor(jnp.array([1.30, 0.55, 0.75]), p2)
+    assert int(a.status) == tc.Status.OK and int(a.period) == 1
+    np.testing.assert_allclose(np.asarray(a.q), np.asarray(p2_gait.q), atol=1e-8)
+    assert float(a.max_abs_eig) == pytest.approx(float(p2_gait.max_abs_eig), abs=1e-6)
+    _, info = tc.poincare_map(a.q, p2)
+    assert float(a.speed) == pytest.approx(float(info.speed), rel=1e-9)
+    assert int(a.pushoff_class) == tc.PushoffClass.EXT
+
+
+def test_period_two_orbit_is_a_fixed_point_of_G2_not_G(garcia_branch):
+    p = garcia_at(0.016)
+    a = tc.attractor(garcia_branch[0.016].q + jnp.array([1e-4, 0.0, 0.0]), p, n_iter=300)
+    assert int(a.status) == tc.Status.OK and int(a.period) == 2
+    q2, _ = tc.return_map(a.q, p, 2)
+    q1, _ = tc.return_map(a.q, p, 1)
+    assert float(jnp.max(jnp.abs(q2 - a.q))) <= 1e-9
+    assert float(jnp.max(jnp.abs(q1 - a.q))) > 1e-3
+    assert float(a.max_abs_eig) < 1  # the period-2 orbit is stable ...
+    assert float(garcia_branch[0.016].max_abs_eig) > 1  # ... the period-1 one it came from is not
+
+
+def test_period_doubling_of_the_simplest_walker_near_0_0151(garcia_branch):
+    # lambda_max of the period-1 gait crosses -1 between two slopes; interpolate the crossing.
+    slopes = sorted(garcia_branch)
+    lam = [float(np.min(np.real(np.asarray(garcia_branch[s].eigenvalues)))) for s in slopes]
+    i = next(i for i in range(len(lam) - 1) if lam[i] > -1 >= lam[i + 1])
+    crossing = slopes[i] + (slopes[i + 1] - slopes[i]) * (lam[i] + 1) / (lam[i] - lam[i + 1])
+    assert crossing == pytest.approx(0.0151, abs=0.0005)
+
+
+def test_jacobian_of_G2_matches_finite_differences(garcia_branch):
+    p, q = garcia_at(0.016), garcia_branch[0.016].q
+    config = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
+    g2 = jax.jit(lambda q: tc.return_map(q, p, 2, config)[0])
+    jac = np.asarray(jax.jacfwd(lambda q: tc.return_map(q, p, 2, config)[0])(q))
+    h = 1e-4
+    fd = np.stack(
+        [
+            (-g2(q + 2 * e) + 8 * g2(q + e) - 8 * g2(q - e) + g2(q - 2 * e)) / (12 * h)
+            for e in (jnp.zeros(3).at[j].set(h) for j in range(3))
+        ],
+        axis=1,
+    )
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
+    slopes = np.array([0.009, 0.016, 0.019, 0.009])
+    qs = jnp.stack([garcia_branch[0.009].q, garcia_branch[0.016].q + 1e-4, garcia_branch[0.016].q, jnp.array([-1.0, 0.2, 0.0])])
+    a = tc.attractors_batch(qs, tc.Params(**{**GARCIA, "slope": slopes}), 300)
+    assert [int(s) for s in a.status] == [tc.Status.OK, tc.Status.OK, tc.Status.APERIODIC, tc.Status.FALL_BACK]
+    assert [int(x) for x in a.period] == [1, 2, 0, 0]
+    assert np.all(np.isfinite(np.asarray(a.q)))
