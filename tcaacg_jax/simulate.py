@@ -2,7 +2,6 @@
 
 from dataclasses import dataclass
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -39,20 +38,8 @@ def _record(q, params, config):
 
 
 @eqx.filter_jit
-def _dense(field, t0, t1, y0, args, n: int, config: SolverConfig):
-    ts = jnp.linspace(t0, t1, n)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        config.solver,
-        t0=t0,
-        t1=t1,
-        dt0=None,
-        y0=y0,
-        args=args,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=config.rtol, atol=config.atol),
-        max_steps=config.max_steps,
-    )
+def _dense(field, t0, t1, y0, args, n: int, config: SolverConfig, dtmax=None):
+    sol = config.solve(field, t0, t1, y0, args, dtmax=dtmax, ts=jnp.linspace(t0, t1, n))
     return sol.ts, sol.ys
 
 
@@ -100,7 +87,8 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
         if not float(t1) > float(t0):
             continue
         extending = rec.segments.extending[i]
-        ts, ys = _dense(single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config)
+        dtmax = config.spring_dtmax(params) if bool(extending) else None
+        ts, ys = _dense(single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config, dtmax)
         ys = np.asarray(ys)
         force_p = np.asarray(jax.vmap(propulsive_force, (0, None))(jnp.asarray(ys), params))
         force_i = np.asarray(jax.vmap(impeding_force, (0, None))(jnp.asarray(ys), params))
@@ -110,7 +98,7 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
     if status == Status.OK and float(rec.liftoff_time) > float(rec.strike_time):
         ts, zs = _dense(
             double_support_field, rec.strike_time, rec.liftoff_time, rec.ds_start, (params, rec.step_length),
-            points_per_phase, config,
+            points_per_phase, config, config.spring_dtmax(params),
         )
         w, r, _, _ = jax.vmap(rear_leg, (0, None, None))(zs, rec.step_length, params)
         rear_angle = np.arctan2(np.asarray(w[:, 0]), np.asarray(w[:, 1]))

@@ -51,7 +51,7 @@ class SolverConfig(eqx.Module):
             if not getattr(self, name) >= 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
-    def solve(self, field, t0, t1, y0, args, guard, dtmax=None):
+    def solve(self, field, t0, t1, y0, args, guard=None, dtmax=None, ts=None):
         """Integrate ``field`` from t0 towards t1, stopping at the first downward zero of
         ``guard(t, y, args)``; ``t1 == t0`` is a no-op (used for finished batch members).
 
@@ -63,9 +63,10 @@ class SolverConfig(eqx.Module):
 
         Events are detected by the guard's sign at step ends, so an excursion shorter than a
         step goes unseen; ``dtmax`` bounds the step where that matters (the spring's
-        oscillation, see ``spring_dtmax``)."""
+        oscillation, see ``spring_dtmax``). Without a guard, ``ts`` are output times (dense
+        re-integration of a phase whose end is known)."""
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
-        event = diffrax.Event(
+        event = None if guard is None else diffrax.Event(
             lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.maximum(guard(t, y, args), 1.0)),
             root_finder=Illinois(rtol=self.event_tol, atol=self.event_tol, ftol=0.1 * self.event_tol),
             direction=False,
@@ -79,6 +80,7 @@ class SolverConfig(eqx.Module):
             y0=y0,
             args=args,
             event=event,
+            saveat=diffrax.SaveAt(t1=True) if ts is None else diffrax.SaveAt(ts=ts),
             stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=dtmax),
             max_steps=self.max_steps,
             adjoint=adjoint,

@@ -196,6 +196,15 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
         # Reached t_max without a recorded event.
         return -1, float(sol.t[-1]), np.array(sol.y[:, -1], dtype=float)
 
+    def start_ssp(y, t):
+        """Enter SSP at time t from r = r' = 0; returns (phase, ssp_guard_on, ssp_t0)."""
+        y[R] = 0.0
+        y[RD] = 0.0
+        if not book["had_ssp"]:
+            book["had_ssp"] = True
+            book["pushoff_time"] = t
+        return "SSP", None, t
+
     # ------------------------------------------------------------------ single support
     t = 0.0
     y = np.array([th_s0, thd_s0, 0.0, 0.0, th_n0, thd_n0])
@@ -215,14 +224,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
                 if g * math.cos(y[TS] + gam) - l * y[TSD] ** 2 <= 0.0:
                     return fail("flight")
                 if push_allowed and push_condition(y[TS], y[TSD]):
-                    phase = "SSP"
-                    y[R] = 0.0
-                    y[RD] = 0.0
-                    if not book["had_ssp"]:
-                        book["had_ssp"] = True
-                        book["pushoff_time"] = t
-                    ssp_guard_on = None
-                    ssp_t0 = t
+                    phase, ssp_guard_on, ssp_t0 = start_ssp(y, t)
                     continue
             names = ["fall_back", "flight", "no_strike"]
             events = [ev_fall_back, ev_flight_ss, ev_no_strike]
@@ -260,14 +262,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
             armed = True
             continue
         if name == "pushoff":
-            phase = "SSP"
-            y[R] = 0.0
-            y[RD] = 0.0
-            if not book["had_ssp"]:
-                book["had_ssp"] = True
-                book["pushoff_time"] = t
-            ssp_guard_on = None
-            ssp_t0 = t
+            phase, ssp_guard_on, ssp_t0 = start_ssp(y, t)
             continue
         if name == "stop":
             book["stop_loss"] += 0.5 * m_b * y[RD] ** 2
