@@ -214,7 +214,8 @@ def poincare_map(q, params: Params, config: SolverConfig = DEFAULT_CONFIG):
         )
     if jnp.shape(q) != (3,):
         raise ValueError(f"state q must have shape (3,) ([theta_s', theta_n, theta_n']), got {jnp.shape(q)}")
-    if not isinstance(q, jax.core.Tracer):
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((q, params)))
+    if not traced:
         check_state(q, params)
     return _map_jit(jnp.asarray(q, jnp.float64), params, config)
 

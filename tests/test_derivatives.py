@@ -67,3 +67,23 @@ def test_map_has_rank_two(walking_points):
     q, p = walking_points[0]
     jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
     assert np.min(np.abs(np.linalg.eigvals(np.asarray(jac)))) < 1e-8
+
+
+def test_derivative_with_respect_to_parameters_matches_finite_differences(walking_points):
+    # d q_next / d (trig, r0, k): the pushoff start and every later event move with them.
+    q, p = walking_points[0]
+
+    def step(theta):
+        trig, r0, k = theta
+        return tc.poincare_map(q, p.replace(trig=trig, r0=r0, k=k), FORWARD)[0]
+
+    theta = jnp.array([float(p.trig), float(p.r0), float(p.k)])
+    jac = jax.jacfwd(step)(theta)
+    scales = jnp.array([1e-4, 1e-5, 1e-2])
+    cols = []
+    for j in range(3):
+        e = jnp.zeros(3).at[j].set(scales[j])
+        cols.append((-step(theta + 2 * e) + 8 * step(theta + e) - 8 * step(theta - e) + step(theta - 2 * e)) / (12 * scales[j]))
+    fd = jnp.stack(cols, axis=1)
+    for j in range(3):  # column by column: the parameters have different units
+        np.testing.assert_allclose(np.asarray(jac[:, j]), np.asarray(fd[:, j]), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd[:, j]))))
