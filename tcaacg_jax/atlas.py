@@ -1,0 +1,182 @@
+"""The gait atlas: the attractor at every point of a parameter grid (paper Fig. 3).
+
+Basins are small (MODEL.md, "Finding gaits"), so a grid is solved by continuation in waves:
+wave 0 solves the seed points; each later wave solves every not-yet-solved neighbour (8-way)
+of the points the previous wave solved, starting from that neighbour's fixed point. A point
+that failed from one neighbour is tried once more from another. After the waves, points no
+wave reached are tried once from the nearest solved point. Every point thus carries the
+status of a real computation.
+
+A wave is cut into chunks of ``chunk_size`` points; each chunk is one vmapped
+``attractors_batch`` call, submitted to a ``concurrent.futures.Executor`` (in-process by
+default). With ``store=DIR`` each finished chunk is written to ``DIR`` as it completes, and a
+rerun with the same grid and store loads finished chunks instead of recomputing them (the waves
+are deterministic, so an interrupted sweep resumes where it stopped).
+"""
+
+import hashlib
+import json
+from concurrent.futures import Executor, Future
+from pathlib import Path
+
+import numpy as np
+
+from .status import Status
+
+FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
+OUTPUTS = ("status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "pushoff_class")
+
+
+class InProcessExecutor(Executor):
+    """Runs each task at once in this process (the default executor)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
+
+
+def solve_chunk(qs: np.ndarray, fields: dict, mode: str, n_iter: int, size: int) -> dict:
+    """Attractor search for one chunk (top-level, so that worker processes can run it). The
+    chunk is padded to ``size`` points (copies of its first) so every chunk compiles once."""
+    import jax.numpy as jnp
+
+    from .attractor import attractors_batch
+    from .params import Params
+
+    n = len(qs)
+    pad = lambda x: np.concatenate([x, np.repeat(x[:1], size - n, axis=0)])  # noqa: E731
+    out = attractors_batch(jnp.asarray(pad(qs)), Params(mode=mode, **{k: pad(v) for k, v in fields.items()}), n_iter)
+    return {name: np.asarray(getattr(out, name))[:n] for name in OUTPUTS}
+
+
+def _neighbours(index, shape):
+    i, j = index
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            a, b = i + di, j + dj
+            if (di or dj) and 0 <= a < shape[0] and 0 <= b < shape[1]:
+                yield a, b
+
+
+def atlas(
+    base,
+    axes: dict,
+    seeds: dict,
+    n_iter: int = 120,
+    chunk_size: int = 128,
+    executor: Executor | None = None,
+    store=None,
+    progress=None,
+):
+    """Attractors over the 2-D grid ``axes`` (``{field: values, field2: values2}``) of the
+    walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices ``(i, j)`` to start
+    states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
+    ``attempts``. ``progress(done, total)`` is called after every chunk."""
+    names = list(axes)
+    if len(names) != 2:
+        raise ValueError(f"atlas sweeps exactly two parameters, got {names}")
+    values = [np.asarray(axes[n], np.float64) for n in names]
+    shape = (len(values[0]), len(values[1]))
+    executor = executor or InProcessExecutor()
+    store = None if store is None else Path(store)
+    key = _grid_key(base, axes, seeds, n_iter, chunk_size)
+    if store is not None:
+        store.mkdir(parents=True, exist_ok=True)
+
+    result = {name: np.zeros(shape + ((3,) if name == "q" else ()), np.float64) for name in OUTPUTS}
+    result["status"] = np.full(shape, -1, np.int64)
+    attempts = np.zeros(shape, np.int64)
+    total = shape[0] * shape[1]
+
+    def run_wave(wave, starts):
+        order = sorted(starts)
+        chunks = [order[i : i + chunk_size] for i in range(0, len(order), chunk_size)]
+        futures = []
+        for c, chunk in enumerate(chunks):
+            path = None if store is None else store / f"{key}-wave{wave:04d}-chunk{c:04d}.npz"
+            if path is not None and path.exists():
+                futures.append((chunk, path, None))
+                continue
+            fields = {f: np.full(len(chunk), float(getattr(base, f))) for f in FIELDS}
+            for n, v in zip(names, values):
+                fields[n] = v[[ij[names.index(n)] for ij in chunk]]
+            qs = np.stack([starts[ij] for ij in chunk])
+            futures.append((chunk, path, executor.submit(solve_chunk, qs, fields, base.mode, n_iter, chunk_size)))
+        for chunk, path, future in futures:
+            if future is None:
+                out = dict(np.load(path))
+            else:
+                out = future.result()
+                if path is not None:
+                    np.savez(path.with_suffix(".tmp.npz"), **out)
+                    path.with_suffix(".tmp.npz").replace(path)
+            for k, ij in enumerate(chunk):
+                attempts[ij] += 1
+                if result["status"][ij] != Status.OK:
+                    for name in OUTPUTS:
+                        result[name][ij] = out[name][k]
+            if progress is not None:
+                progress(int(np.sum(result["status"] >= 0)), total)
+
+    wave, starts = 0, {tuple(ij): np.asarray(q, np.float64) for ij, q in seeds.items()}
+    while starts:
+        run_wave(wave, starts)
+        solved_now = [ij for ij in starts if result["status"][ij] == Status.OK]
+        starts = {}
+        for ij in solved_now:
+            for nb in _neighbours(ij, shape):
+                if result["status"][nb] != Status.OK and attempts[nb] < 2 and nb not in starts:
+                    starts[nb] = result["q"][ij]
+        wave += 1
+
+    solved = np.argwhere(result["status"] == Status.OK)
+    untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
+    if untried and len(solved):
+        starts = {}
+        for ij in untried:
+            nearest = solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))]
+            starts[ij] = result["q"][tuple(nearest)]
+        run_wave(wave, starts)
+    result["attempts"] = attempts
+    return result
+
+
+def _grid_key(base, axes, seeds, n_iter, chunk_size) -> str:
+    """A short hash naming this sweep's chunk files, so a store can hold several sweeps."""
+    spec = {
+        "base": {f: float(getattr(base, f)) for f in FIELDS},
+        "mode": base.mode,
+        "axes": {k: np.asarray(v, np.float64).round(15).tolist() for k, v in axes.items()},
+        "seeds": {str(tuple(k)): np.asarray(v, np.float64).round(15).tolist() for k, v in seeds.items()},
+        "n_iter": n_iter,
+        "chunk_size": chunk_size,
+    }
+    return hashlib.sha1(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def to_dataset(result: dict, base, axes: dict):
+    """The atlas as a labelled ``xarray.Dataset``: one coordinate per swept parameter, a
+    ``component`` dimension for the fixed point [theta_s', theta_n, theta_n'], and the walker's
+    other parameters and the package version in its attributes."""
+    import xarray as xr
+
+    from . import __version__
+    from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES
+
+    dims = tuple(axes)
+    coords = {name: np.asarray(v, np.float64) for name, v in axes.items()}
+    coords["component"] = ["theta_s_dot", "theta_n", "theta_n_dot"]
+    data = {
+        name: (dims, result[name])
+        for name in ("status", "period", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "pushoff_class", "attempts")
+    }
+    data["fixed_point"] = (dims + ("component",), result["q"])
+    attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
+    attrs.update(
+        mode=base.mode,
+        tcaacg_jax_version=__version__,
+        status_names=",".join(STATUS_NAMES),
+        pushoff_class_names=",".join(PUSHOFF_CLASS_NAMES),
+    )
+    return xr.Dataset(data, coords=coords, attrs=attrs)

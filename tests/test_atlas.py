@@ -1,0 +1,84 @@
+"""The atlas sweep: continuation from a seed over a small grid around p2, the same in one chunk
+and in many, resumable from its store, and failures carried as codes."""
+
+import numpy as np
+import pytest
+from conftest import P2
+
+import tcaacg_jax as tc
+from tcaacg_jax.atlas import InProcessExecutor, atlas, to_dataset
+
+AXES = {"r0": np.array([0.105, 0.11, 0.115]), "trig": np.array([-0.3, -0.25, -0.2, 0.6])}
+
+
+@pytest.fixture(scope="module")
+def base():
+    return tc.Params(**P2)
+
+
+@pytest.fixture(scope="module")
+def seeds(p2_gait):
+    return {(1, 1): np.asarray(p2_gait.q)}
+
+
+@pytest.fixture(scope="module")
+def one_chunk(base, seeds):
+    return atlas(base, AXES, seeds, chunk_size=16)  # every wave in one chunk
+
+
+def test_atlas_continues_from_the_seed_and_carries_failure_codes(one_chunk, p2_gait):
+    status = one_chunk["status"]
+    assert status.shape == (3, 4) and np.all(status >= 0)  # every point was computed
+    assert status[1, 1] == tc.Status.OK and one_chunk["period"][1, 1] == 1
+    np.testing.assert_allclose(one_chunk["q"][1, 1], np.asarray(p2_gait.q), atol=1e-8)
+    assert np.sum(status[:, :3] == tc.Status.OK) >= 6  # continuation reached the neighbours
+    assert np.all(status[:, 3] != tc.Status.OK)  # trig = 0.6: pushoff before liftoff, no gait here
+    ok = status == tc.Status.OK
+    assert np.all(one_chunk["max_abs_eig"][ok] < 1) and np.all(one_chunk["speed"][ok] > 0.5)
+
+
+class CountingExecutor(InProcessExecutor):
+    def __init__(self):
+        self.submitted = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.submitted += 1
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_many_chunks_and_a_resumed_store_give_the_same_atlas(base, seeds, one_chunk, tmp_path):
+    calls, first = [], CountingExecutor()
+    many = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=first, progress=lambda d, t: calls.append(d))
+    assert calls[-1] == 12 and first.submitted > 3
+    files = sorted(tmp_path.glob("*.npz"))
+    assert len(files) == first.submitted
+    files[-1].unlink()  # as if interrupted before the last chunk was written
+    again = CountingExecutor()
+    resumed = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=again)
+    assert again.submitted == 1  # only the lost chunk is recomputed
+    for out in (many, resumed):
+        np.testing.assert_array_equal(out["status"], one_chunk["status"])
+        np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
+
+
+def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):
+    ds = to_dataset(one_chunk, base, AXES)
+    assert ds["fixed_point"].dims == ("r0", "trig", "component")
+    np.testing.assert_array_equal(ds["r0"].values, AXES["r0"])
+    assert ds.attrs["k"] == 100.0 and ds.attrs["tcaacg_jax_version"] == tc.__version__
+    path = tmp_path / "atlas.nc"
+    ds.to_netcdf(path)
+    import xarray as xr
+
+    back = xr.load_dataset(path)
+    np.testing.assert_array_equal(back["status"].values, one_chunk["status"])
+
+
+def test_two_worker_processes_give_the_same_atlas(base, seeds, one_chunk):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        out = atlas(base, AXES, seeds, chunk_size=16, executor=pool)
+    np.testing.assert_array_equal(out["status"], one_chunk["status"])
+    np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
