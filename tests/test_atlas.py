@@ -82,3 +82,12 @@ def test_two_worker_processes_give_the_same_atlas(base, seeds, one_chunk):
         out = atlas(base, AXES, seeds, chunk_size=16, executor=pool)
     np.testing.assert_array_equal(out["status"], one_chunk["status"])
     np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
+
+
+def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
+    from dask import distributed
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor())
+    np.testing.assert_array_equal(out["status"], one_chunk["status"])
+    np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
