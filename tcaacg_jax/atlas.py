@@ -85,7 +85,9 @@ def atlas(
         store.mkdir(parents=True, exist_ok=True)
 
     result = {name: np.zeros(shape + ((3,) if name == "q" else ()), np.float64) for name in OUTPUTS}
-    result["status"] = np.full(shape, -1, np.int64)
+    result["status"] = np.full(shape, -1, np.int64)  # -1: not computed yet
+    result["period"] = np.zeros(shape, np.int64)
+    result["pushoff_class"] = np.zeros(shape, np.int64)
     attempts = np.zeros(shape, np.int64)
     total = shape[0] * shape[1]
 

@@ -4,7 +4,8 @@ The paper builds its S_1, S_2, S_4, S_8 sets this way: iterate the map from a st
 period the walk settles to, and measure that gait. Here every step of that is a fixed-shape
 JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points at once:
 
-1. walk ``n_iter`` steps;
+1. walk ``n_iter`` steps, from both sides of Newton's period-1 fixed point near the start
+   (see ``attractor``);
 2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
    for the last P states;
 3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P orbit
@@ -17,7 +18,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .gait import PERIODS
+from .gait import PERIODS, fixed_point
 from .poincare import DEFAULT_CONFIG, _step
 from .simulate import simulate
 from .solver import SolverConfig
@@ -65,10 +66,35 @@ def attractor(
     detect_tol: float = 1e-4,
     tol: float = 1e-9,
     newton_steps: int = 4,
+    newton_iter: int = 8,
     config: SolverConfig = DEFAULT_CONFIG,
 ) -> Attractor:
-    """Walk from ``q0``, detect the period the walk settles to, and refine that orbit."""
-    qs, infos = simulate(jnp.asarray(q0, jnp.float64), params, n_iter, config)
+    """The attractor near ``q0``: walk, detect the period the walk settles to, refine it.
+
+    Basins are small and stable gaits come with an unstable twin nearby (MODEL.md), so a
+    neighbouring grid point's gait is a good Newton start but often not inside the basin.
+    Newton's period-1 fixed point from ``q0`` (when it converges, else ``q0``) is therefore
+    left along its least stable eigenvector both ways (1e-4): from a saddle one side leads to
+    the stable gait, the other usually to a fall. The first of the two walks that settles is
+    returned (a stable one first)."""
+    q0 = jnp.asarray(q0, jnp.float64)
+    newton = fixed_point(q0, params, 1, config, tol=tol, max_iter=newton_iter)
+    centre = jnp.where(newton.converged, newton.q, q0)
+    jac = jax.jacfwd(lambda q: _step(q, params, config)[0])(centre)
+    values, vectors = jnp.linalg.eig(jac)
+    v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
+    v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
+    starts = jnp.stack([centre + 1e-4 * v, centre - 1e-4 * v])
+    both = jax.vmap(lambda s: _settle(s, params, n_iter, detect_tol, tol, newton_steps, config))(starts)
+    ok = both.status == Status.OK
+    stable = ok & (both.max_abs_eig < 1)
+    pick = jnp.where(stable[0], 0, jnp.where(stable[1], 1, jnp.where(ok[0], 0, jnp.where(ok[1], 1, 0))))
+    return jax.tree_util.tree_map(lambda x: x[pick], both)
+
+
+def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
+    """Walk from ``start``, detect the period the walk settles to, and refine that orbit."""
+    qs, infos = simulate(start, params, n_iter, config)
     walked = infos.status[-1] == Status.OK
     tail = qs[-(2 * MAX_PERIOD + 1) :]  # last 17 states: q_{n-16} .. q_n
     errors = jnp.stack([jnp.max(jnp.abs(tail[-period:] - tail[-2 * period : -period])) for period in PERIODS])

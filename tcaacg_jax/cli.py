@@ -31,17 +31,37 @@ PARAM_FLAGS = {
 }
 
 
-def _add_param_flags(parser):
+def _add_param_flags(parser, ranges=False):
+    kind = _value_or_range if ranges else float
     for flag, (_, text) in PARAM_FLAGS.items():
-        parser.add_argument(flag, type=float, default=None, help=text)
+        parser.add_argument(flag, type=kind, default=None, help=text + (" or a range start:stop:count" if ranges else ""))
     parser.add_argument("--mode", choices=["spring", "impulsive", "passive"], default="spring", help="pushoff mode")
+
+
+def _value_or_range(text):
+    """A number, or ``start:stop:count`` for ``count`` evenly spaced values."""
+    parts = text.split(":")
+    if len(parts) == 1:
+        return float(text)
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected a number or start:stop:count, got {text!r}")
+    import numpy as np
+
+    start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+    if count < 1:
+        raise argparse.ArgumentTypeError(f"count must be >= 1 in {text!r}")
+    return np.linspace(start, stop, count)
+
+
+def _param_values(args):
+    values = {field: getattr(args, flag[2:].replace("-", "_")) for flag, (field, _) in PARAM_FLAGS.items()}
+    return {k: v for k, v in values.items() if v is not None}
 
 
 def _params(args):
     from .params import Params
 
-    values = {field: getattr(args, flag[2:].replace("-", "_")) for flag, (field, _) in PARAM_FLAGS.items()}
-    return Params(mode=args.mode, **{k: v for k, v in values.items() if v is not None})
+    return Params(mode=args.mode, **_param_values(args))
 
 
 def _walk(args):
@@ -87,6 +107,72 @@ def _print_gait(out):
     print(f"  pushoff class    = {out['pushoff_class']}")
 
 
+DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
+
+
+def _atlas(args):
+    import numpy as np
+
+    from .atlas import atlas, to_dataset
+    from .gait import find_gait
+    from .params import Params
+
+    values = _param_values(args)
+    axes = {k: v for k, v in values.items() if np.ndim(v) == 1}
+    if not axes:
+        axes = {k: _value_or_range(v) for k, v in DEFAULT_ATLAS.items()}
+    if len(axes) != 2:
+        raise ValueError(f"tcaacg atlas sweeps exactly two parameters as start:stop:count ranges, got {sorted(axes)}")
+    scalars = {k: v for k, v in values.items() if k not in axes}
+    names = list(axes)
+    # Check every grid value once, as a batch, before any work.
+    grid = np.meshgrid(*axes.values(), indexing="ij")
+    Params(mode=args.mode, **scalars, **{n: g.ravel() for n, g in zip(names, grid)})
+    # Seed: the gait at the grid point nearest the centre that find_gait can find (basins are
+    # small, so the coarse search misses some walking points); up to five candidates.
+    shape = (len(axes[names[0]]), len(axes[names[1]]))
+    cells = sorted(np.ndindex(shape), key=lambda ij: (ij[0] - (shape[0] - 1) / 2) ** 2 + (ij[1] - (shape[1] - 1) / 2) ** 2)
+    for seed in cells[:5]:
+        base = Params(mode=args.mode, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)})
+        print(f"seed: searching a gait at {names[0]}={axes[names[0]][seed[0]]:g}, {names[1]}={axes[names[1]][seed[1]]:g}", file=sys.stderr)
+        gait = find_gait(base)
+        if gait.status == "ok":
+            break
+    else:
+        raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
+
+    def progress(done, total):
+        print(f"\ratlas: {done}/{total} points", end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+    executor = None
+    if args.workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        executor = ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=args.iter, chunk_size=args.chunk,
+                       executor=executor, store=args.store, progress=progress)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    ds = to_dataset(result, base, axes)
+    ds.to_netcdf(args.output)
+    ok = int(np.sum(result["status"] == 0))
+    print(f"{ok} of {result['status'].size} points walk; written to {args.output}")
+    return 0
+
+
+def _plot(args):
+    import xarray as xr
+
+    from .plotting import plot_atlas
+
+    plot_atlas(xr.load_dataset(args.atlas), path=args.output)
+    print(f"figure written to {args.output}")
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="tcaacg", description="The TC-AACG compass-gait walker (JAX).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -98,11 +184,42 @@ def build_parser():
     walk.add_argument("--json", action="store_true", help="print one JSON object")
     walk.add_argument("--plot", default=None, metavar="FILE.png", help="save the stride plot")
     walk.set_defaults(run=_walk)
+
+    sweep = sub.add_parser("atlas", help="gaits over a grid of two parameters (paper Fig. 3) to a netCDF file")
+    _add_param_flags(sweep, ranges=True)
+    sweep.add_argument("-o", "--output", default="atlas.nc", help="netCDF file to write (default atlas.nc)")
+    sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core; 1 = in this process)")
+    sweep.add_argument("--chunk", type=int, default=128, help="points per vmapped chunk (default 128)")
+    sweep.add_argument("--iter", type=int, default=120, help="map iterations before deciding the period (default 120)")
+    sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
+    sweep.set_defaults(run=_atlas)
+
+    plot = sub.add_parser("plot", help="plot an atlas file: period regions and R1/R2/R3 boundaries")
+    plot.add_argument("atlas", help="netCDF file written by tcaacg atlas")
+    plot.add_argument("-o", "--output", default="atlas.png", help="figure file (png or pdf)")
+    plot.set_defaults(run=_plot)
     return parser
 
 
+def _join_negative_values(argv):
+    """``--trig -0.6:0.3:91`` -> ``--trig=-0.6:0.3:91``: argparse takes a value that starts
+    with '-' for an option unless it is a plain negative number."""
+    out, i = [], 0
+    while i < len(argv):
+        token = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if token in PARAM_FLAGS and nxt[:1] == "-" and nxt[1:2] in set("0123456789."):
+            out.append(f"{token}={nxt}")
+            i += 2
+        else:
+            out.append(token)
+            i += 1
+    return out
+
+
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(_join_negative_values(argv))
     _enable_compilation_cache()
     try:
         return args.run(args)

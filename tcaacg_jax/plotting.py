@@ -50,3 +50,38 @@ def plot_stride(stride: Stride, title: str = "", path=None):
         fig.savefig(path, dpi=150)
         plt.close(fig)
     return fig
+
+
+PERIOD_COLOURS = {1: "teal", 2: "cyan", 4: "olive", 8: "orange"}  # the paper's S_1, S_2, S_4, S_8
+
+
+def plot_atlas(ds, path=None):
+    """Period regions S_1/S_2/S_4/S_8 of an atlas dataset in the paper's colours (stable gaits
+    only; white: no stable gait), with the R2 (spring enabled in single support) and R3 (spring
+    extending in single support) boundaries. Returns the figure."""
+    from matplotlib.colors import ListedColormap
+
+    y_name, x_name = ds["status"].dims
+    x, y = ds[x_name].values, ds[y_name].values
+    walking = (ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)
+    period = np.where(walking, ds["period"].values, 0)
+    category = np.select([period == p for p in PERIOD_COLOURS], list(range(1, 5)), 0)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    cmap = ListedColormap(["white"] + list(PERIOD_COLOURS.values()))
+    ax.pcolormesh(x, y, category, cmap=cmap, vmin=-0.5, vmax=4.5, shading="nearest")
+    klass = np.where(walking, ds["pushoff_class"].values, np.nan)
+    if len(x) > 1 and len(y) > 1:
+        for level, style, label in ((0.5, "--", "R2: enabled in SS"), (1.5, "-", "R3: extending in SS")):
+            if np.nanmin(klass) < level < np.nanmax(klass):
+                ax.contour(x, y, np.nan_to_num(klass, nan=-1.0), levels=[level], colors="k", linestyles=style)
+                ax.plot([], [], "k" + style, label=label)
+    for p, colour in PERIOD_COLOURS.items():
+        ax.fill_between([], [], color=colour, label=f"$S_{p}$: stable period {p}")
+    ax.set_xlabel(x_name)
+    ax.set_ylabel(y_name)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(f"stable gaits ({ds.attrs.get('mode', '')}, k = {ds.attrs.get('k', '')} N/m)", fontsize=10)
+    if path is not None:
+        fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return fig

@@ -74,16 +74,6 @@ def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path
     np.testing.assert_array_equal(back["status"].values, one_chunk["status"])
 
 
-def test_two_worker_processes_give_the_same_atlas(base, seeds, one_chunk):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        out = atlas(base, AXES, seeds, chunk_size=16, executor=pool)
-    np.testing.assert_array_equal(out["status"], one_chunk["status"])
-    np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
-
-
 def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
     from dask import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

@@ -42,3 +42,16 @@ def test_stride_phases_and_events(p2, p2_gait):
     assert s.t[ssp].min() == pytest.approx(s.pushoff_time) and s.t[ssp].max() == pytest.approx(s.strike_time)
     assert np.all(s.F_p[ssp] >= 0) and s.r[-1] == pytest.approx(P2["r0"], abs=1e-9)
     assert np.all(np.isnan(s.F_p[s.phase == 2]))
+
+
+def test_atlas_and_plot_commands_write_a_dataset_and_a_figure(tmp_path):
+    import xarray as xr
+
+    nc, png = tmp_path / "a.nc", tmp_path / "a.png"
+    args = ["atlas", "--k", "100", "--r0", "0.1:0.11:3", "--trig", "-0.27:-0.23:3", "--workers", "1", "--chunk", "16", "-o", str(nc)]
+    assert main(args) == 0
+    ds = xr.load_dataset(nc)
+    assert ds["status"].dims == ("r0", "trig") and ds["fixed_point"].shape == (3, 3, 3)
+    assert np.all(ds["status"].values == 0) and np.all(ds["period"].values == 1)
+    assert main(["plot", str(nc), "-o", str(png)]) == 0 and png.stat().st_size > 10_000
+    assert main(["atlas", "--r0", "0:0.2:3", "-o", str(nc)]) == 2  # one range only: a clear error
