@@ -51,7 +51,7 @@ def main():
     args = ap.parse_args()
     config = tc.SolverConfig(rtol=RTOL, atol=ATOL)
     batched = jax.jit(lambda q, p: tc.map_batch(q, p, config))
-    print(f"tc.map_batch: vmap over chunks of 128 (lax.map)")
+    print("tc.map_batch: vmap over chunks of 128 (lax.map)")
     print(f"machine: {os.cpu_count()} cores; JAX {jax.__version__} on {jax.devices()[0].platform}; rtol {RTOL} atol {ATOL}")
 
     q, p = points(args.scipy_points, seed=1)
