@@ -10,6 +10,7 @@ from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: 
 from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
 from .params import MODES, Params  # noqa: E402
 from .poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
+from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
 from .simulate import Stride, simulate, stride  # noqa: E402
 from .solver import SolverConfig  # noqa: E402
 from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, status_name  # noqa: E402
@@ -19,12 +20,15 @@ __version__ = "0.1.0"
 __all__ = [
     "Attractor",
     "FixedPoint",
+    "GaitMetrics",
     "Gait",
     "MODES",
     "PUSHOFF_CLASS_NAMES",
+    "SMOOTHNESS_NAMES",
     "STATUS_NAMES",
     "Params",
     "PushoffClass",
+    "Smoothness",
     "SolverConfig",
     "Status",
     "StepInfo",
@@ -35,6 +39,8 @@ __all__ = [
     "double_support_energy",
     "find_gait",
     "fixed_point",
+    "gait_fixed_point",
+    "gait_metrics",
     "heel_strike",
     "hip_energy",
     "impulsive_pushoff",

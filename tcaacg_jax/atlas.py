@@ -3,11 +3,13 @@
 Basins are small (MODEL.md, "Finding gaits"), so a grid is solved by continuation in waves:
 wave 0 solves the seed points; each later wave solves every not-yet-solved neighbour (8-way)
 of the points the previous wave solved, starting from that neighbour's fixed point. A point
-that failed from one neighbour is tried once more from another. After the waves, points no
-wave reached are tried once from the nearest solved point. Every point thus carries the
-status of a real computation.
+that failed from one neighbour is tried once more from another. When the waves stop, the
+points no wave reached are tried from the nearest solved point (a bridging wave, across bands
+without gaits), and the waves go on from what that solved. Every point thus carries the status
+of a real computation.
 
-A wave is cut into chunks of ``chunk_size`` points; each chunk is one vmapped
+A wave is cut into chunks of at most ``chunk_size`` points, and into at least ``workers``
+chunks when it has enough points (continuation waves are often smaller than a chunk); each chunk is one vmapped
 ``attractors_batch`` call, submitted to a ``concurrent.futures.Executor`` (in-process by
 default). With ``store=DIR`` each finished chunk is written to ``DIR`` as it completes, and a
 rerun with the same grid and store loads finished chunks instead of recomputing them (the waves
@@ -24,6 +26,7 @@ import numpy as np
 from .status import Status
 
 FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
+MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
 OUTPUTS = ("status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "pushoff_class")
 
 
@@ -66,13 +69,15 @@ def atlas(
     n_iter: int = 120,
     chunk_size: int = 128,
     executor: Executor | None = None,
+    workers: int = 1,
     store=None,
     progress=None,
 ):
     """Attractors over the 2-D grid ``axes`` (``{field: values, field2: values2}``) of the
     walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices ``(i, j)`` to start
     states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
-    ``attempts``. ``progress(done, total)`` is called after every chunk."""
+    ``attempts``. ``workers``: how many chunks the executor runs at once. ``progress``: ``True`` for a tqdm progress bar (points with a result), or a
+    callable ``progress(done, total)`` called after every chunk."""
     names = list(axes)
     if len(names) != 2:
         raise ValueError(f"atlas sweeps exactly two parameters, got {names}")
@@ -80,7 +85,7 @@ def atlas(
     shape = (len(values[0]), len(values[1]))
     executor = executor or InProcessExecutor()
     store = None if store is None else Path(store)
-    key = _grid_key(base, axes, seeds, n_iter, chunk_size)
+    key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers)
     if store is not None:
         store.mkdir(parents=True, exist_ok=True)
 
@@ -90,10 +95,18 @@ def atlas(
     result["pushoff_class"] = np.zeros(shape, np.int64)
     attempts = np.zeros(shape, np.int64)
     total = shape[0] * shape[1]
+    bar = None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, unit="point", desc="atlas", smoothing=0.1)
+        progress = lambda done, _: bar.update(done - bar.n)  # noqa: E731
 
     def run_wave(wave, starts):
         order = sorted(starts)
-        chunks = [order[i : i + chunk_size] for i in range(0, len(order), chunk_size)]
+        # At least one chunk per worker: continuation waves are often smaller than a chunk.
+        n_chunks = max(-(-len(order) // chunk_size), min(workers, -(-len(order) // MIN_SHARE)))
+        chunks = [[order[i] for i in c] for c in np.array_split(np.arange(len(order)), n_chunks)]
         futures = []
         for c, chunk in enumerate(chunks):
             path = None if store is None else store / f"{key}-wave{wave:04d}-chunk{c:04d}.npz"
@@ -124,27 +137,28 @@ def atlas(
     wave, starts = 0, {tuple(ij): np.asarray(q, np.float64) for ij, q in seeds.items()}
     while starts:
         run_wave(wave, starts)
+        wave += 1
         solved_now = [ij for ij in starts if result["status"][ij] == Status.OK]
         starts = {}
         for ij in solved_now:
             for nb in _neighbours(ij, shape):
                 if result["status"][nb] != Status.OK and attempts[nb] < 2 and nb not in starts:
                     starts[nb] = result["q"][ij]
-        wave += 1
-
-    solved = np.argwhere(result["status"] == Status.OK)
-    untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
-    if untried and len(solved):
-        starts = {}
-        for ij in untried:
-            nearest = solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))]
-            starts[ij] = result["q"][tuple(nearest)]
-        run_wave(wave, starts)
+        solved = np.argwhere(result["status"] == Status.OK)
+        untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
+        if not starts and untried and len(solved):
+            # A bridging wave: every point no wave reached, from the nearest solved point; the
+            # waves then go on from what it solved (regions cut off by a band without gaits).
+            for ij in untried:
+                nearest = solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))]
+                starts[ij] = result["q"][tuple(nearest)]
+    if bar is not None:
+        bar.close()
     result["attempts"] = attempts
     return result
 
 
-def _grid_key(base, axes, seeds, n_iter, chunk_size) -> str:
+def _grid_key(base, axes, seeds, n_iter, chunk_size, workers) -> str:
     """A short hash naming this sweep's chunk files, so a store can hold several sweeps."""
     spec = {
         "base": {f: float(getattr(base, f)) for f in FIELDS},
@@ -153,6 +167,7 @@ def _grid_key(base, axes, seeds, n_iter, chunk_size) -> str:
         "seeds": {str(tuple(k)): np.asarray(v, np.float64).round(15).tolist() for k, v in seeds.items()},
         "n_iter": n_iter,
         "chunk_size": chunk_size,
+        "workers": workers,
     }
     return hashlib.sha1(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
 

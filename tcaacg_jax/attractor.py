@@ -17,10 +17,11 @@ JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points a
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
+from equinox.internal import unvmap_any
 
 from .gait import PERIODS, fixed_point
 from .poincare import DEFAULT_CONFIG, _step
-from .simulate import simulate
 from .solver import SolverConfig
 from .status import Status
 
@@ -51,12 +52,32 @@ class Attractor(eqx.Module):
     pushoff_class: jax.Array
 
 
-def _walk8(q, params, config):
-    """Eight steps from q: states (8, 3) after each step, infos, first failing status."""
-    qs, infos = simulate(q, params, MAX_PERIOD, config)
-    failed = infos.status != Status.OK
-    status = jnp.where(jnp.any(failed), infos.status[jnp.argmax(failed)], Status.OK)
-    return qs[1:], infos, status
+def _walk(q, params, n_steps, config, keep: int):
+    """Up to ``n_steps`` (traced) steps from q, stopping at the first failure; under vmap the
+    loop ends when every walker has finished, so falls cost little. Returns the last ``keep``
+    states ``(keep, 3)`` (oldest first; the last row is the last good state), the StepInfo of
+    the first ``keep`` steps (rows past the last step are zero) and the status (OK, or the
+    failure's)."""
+    info_shape = jax.eval_shape(lambda q: _step(q, params, config)[1], q)
+    infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
+
+    def cond(c):
+        i, _, _, _, status = c
+        return (i < n_steps) & (status == Status.OK)
+
+    def body(c):
+        i, q, states, infos, _ = c
+        q_next, info, _ = _step(q, params, config)
+        ok = info.status == Status.OK
+        q = jnp.where(ok, q_next, q)
+        states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)
+        infos = jax.tree_util.tree_map(lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info)
+        return i + 1, q, states, infos, info.status.astype(jnp.int32)
+
+    q = jnp.asarray(q, jnp.float64)
+    start = (0, q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
+    _, _, states, infos, status = jax.lax.while_loop(cond, body, start)
+    return states, infos, status
 
 
 def attractor(
@@ -79,6 +100,11 @@ def attractor(
     returned (a stable one first)."""
     q0 = jnp.asarray(q0, jnp.float64)
     newton = fixed_point(q0, params, 1, config, tol=tol, max_iter=newton_iter)
+    return _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config)
+
+
+def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
+    """The two walks of ``attractor`` from either side of Newton's point ``newton``."""
     centre = jnp.where(newton.converged, newton.q, q0)
     jac = jax.jacfwd(lambda q: _step(q, params, config)[0])(centre)
     values, vectors = jnp.linalg.eig(jac)
@@ -92,41 +118,74 @@ def attractor(
     return jax.tree_util.tree_map(lambda x: x[pick], both)
 
 
+def _stable_period_one(newton, params, config) -> Attractor:
+    """Newton's point as the attractor when it is a stable period-1 gait (status OK), else
+    status APERIODIC: then the walks of ``attractor`` must decide."""
+    _, info, _ = _step(newton.q, params, config)
+    ok = newton.converged & (newton.max_abs_eig < 1) & (info.status == Status.OK)
+
+    def keep(x):
+        return jnp.where(ok, x, jnp.zeros_like(x))
+
+    return Attractor(
+        status=jnp.where(ok, Status.OK, Status.APERIODIC).astype(jnp.int32),
+        period=jnp.where(ok, 1, 0).astype(jnp.int32),
+        q=newton.q,
+        eigenvalues=keep(newton.eigenvalues),
+        max_abs_eig=jnp.where(ok, newton.max_abs_eig, jnp.inf),
+        residual=newton.residual,
+        speed=keep(info.speed),
+        mcot=keep(info.mcot),
+        step_length=keep(info.step_length),
+        step_time=keep(info.step_time),
+        pushoff_class=keep(info.pushoff_class),
+    )
+
+
 def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
     """Walk from ``start``, detect the period the walk settles to, and refine that orbit."""
-    qs, infos = simulate(start, params, n_iter, config)
-    walked = infos.status[-1] == Status.OK
-    tail = qs[-(2 * MAX_PERIOD + 1) :]  # last 17 states: q_{n-16} .. q_n
+    tail, _, walk_status = _walk(start, params, n_iter, config, 2 * MAX_PERIOD + 1)  # q_{n-16} .. q_n
+    walked = walk_status == Status.OK
     errors = jnp.stack([jnp.max(jnp.abs(tail[-period:] - tail[-2 * period : -period])) for period in PERIODS])
     settled = errors <= detect_tol
-    period = jnp.where(jnp.any(settled), jnp.asarray(PERIODS)[jnp.argmax(settled)], 0)
+    period = jnp.where(walked & jnp.any(settled), jnp.asarray(PERIODS)[jnp.argmax(settled)], 0)
     safe_period = jnp.maximum(period, 1)
 
-    # DG^P = DG(q_{n-1}) ... DG(q_{n-P}): Jacobians at the last 8 states, the older ones masked.
-    jacobians = jax.vmap(jax.jacfwd(lambda q: _step(q, params, config)[0]))(tail[-MAX_PERIOD - 1 : -1])
-    use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
-    product = jax.lax.fori_loop(
-        0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
-    )
-    chord = product - jnp.eye(3)
+    def refine(_):
+        # DG^P = DG(q_{n-1}) ... DG(q_{n-P}): Jacobians at the last 8 states, the older masked.
+        jacobians = jax.vmap(jax.jacfwd(lambda q: _step(q, params, config)[0]))(tail[-MAX_PERIOD - 1 : -1])
+        use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
+        product = jax.lax.fori_loop(
+            0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
+        )
+        chord = product - jnp.eye(3)
 
-    def residual(q):
-        states, step_infos, status = _walk8(q, params, config)
-        return states[safe_period - 1] - q, states, step_infos, status
+        def residual(q):
+            states, step_infos, status = _walk(q, params, safe_period, config, MAX_PERIOD)
+            return states[-1] - q, states, step_infos, status
 
-    def polish(_, q):
-        res, _, _, status = residual(q)
-        dq = jnp.linalg.solve(chord, -res)
-        return jnp.where((status == Status.OK) & jnp.all(jnp.isfinite(dq)), q + dq, q)
+        def polish(_, q):
+            res, _, _, status = residual(q)
+            dq = jnp.linalg.solve(chord, -res)
+            return jnp.where((status == Status.OK) & jnp.all(jnp.isfinite(dq)), q + dq, q)
 
-    start = tail[-1 - safe_period]
-    q_ref = jax.lax.fori_loop(0, newton_steps, polish, start)
-    res, states, step_infos, status = residual(q_ref)
-    res_norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
+        q_ref = jax.lax.fori_loop(0, newton_steps, polish, tail[-1 - safe_period])
+        res, states, step_infos, status = residual(q_ref)
+        res_norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
+        # The orbit: q_ref and the states after its first P - 1 steps (``states`` holds the
+        # last 8 states of the P steps, so the orbit's rows end at index 8 - 1 - 1).
+        orbit = jnp.concatenate([q_ref[None], jnp.roll(states, safe_period, axis=0)[: MAX_PERIOD - 1]])
+        return q_ref, res_norm, orbit, step_infos, product
 
-    # The orbit: q_ref and the states after its first P - 1 steps; report the point with the
-    # smallest theta_s' and per-step averages over the P steps.
-    orbit = jnp.concatenate([q_ref[None], states[:-1]])
+    def skip(_):
+        shapes = jax.eval_shape(refine, None)
+        return jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+    # Under vmap a cond runs both branches, unless no walker of the batch needs refining.
+    q_ref, res_norm, orbit, step_infos, product = jax.lax.cond(unvmap_any(period > 0), refine, skip, None)
+    res_norm = jnp.where(period > 0, res_norm, jnp.inf)
+
+    # Report the orbit point with the smallest theta_s' and per-step averages over the P steps.
     in_orbit = jnp.arange(MAX_PERIOD) < safe_period
     first = jnp.argmin(jnp.where(in_orbit, orbit[:, 0], jnp.inf))
 
@@ -134,8 +193,8 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
         return jnp.sum(jnp.where(in_orbit, x, 0.0)) / safe_period
 
     eigenvalues = jnp.linalg.eigvals(product)
-    ok = walked & (period > 0) & (res_norm <= tol)
-    final_status = jnp.where(~walked, infos.status[-1], jnp.where(ok, Status.OK, Status.APERIODIC))
+    ok = (period > 0) & (res_norm <= tol)
+    final_status = jnp.where(~walked, walk_status, jnp.where(ok, Status.OK, Status.APERIODIC))
 
     def keep(x):
         return jnp.where(ok, x, jnp.zeros_like(x))
@@ -143,7 +202,7 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
     return Attractor(
         status=final_status.astype(jnp.int32),
         period=jnp.where(ok, period, 0).astype(jnp.int32),
-        q=jnp.where(ok, orbit[first], jnp.where(jnp.isfinite(qs[-1]), qs[-1], 0.0)),
+        q=jnp.where(ok, orbit[first], jnp.where(jnp.isfinite(tail[-1]), tail[-1], 0.0)),
         eigenvalues=keep(eigenvalues),
         max_abs_eig=jnp.where(ok, jnp.max(jnp.abs(eigenvalues)), jnp.inf),
         residual=res_norm,
@@ -155,8 +214,53 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
     )
 
 
-attractors_batch = eqx.filter_jit(
-    lambda qs, params, n_iter=120, config=DEFAULT_CONFIG: jax.vmap(
-        lambda q, p: attractor(q, p, n_iter=n_iter, config=config)
-    )(qs, params)
-)
+@eqx.filter_jit
+def _newton_batch(qs, params, config, tol, newton_iter):
+    def one(q, p):
+        newton = fixed_point(q, p, 1, config, tol=tol, max_iter=newton_iter)
+        return newton, _stable_period_one(newton, p, config)
+
+    return jax.vmap(one)(qs, params)
+
+
+@eqx.filter_jit
+def _leave_batch(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config):
+    return jax.vmap(lambda n, q, p: _leave(n, q, p, n_iter, detect_tol, tol, newton_steps, config))(newton, qs, params)
+
+
+def attractors_batch(
+    qs,
+    params,
+    n_iter: int = 120,
+    config: SolverConfig = DEFAULT_CONFIG,
+    sub_batch: int = 32,
+    detect_tol: float = 1e-4,
+    tol: float = 1e-9,
+    newton_steps: int = 4,
+    newton_iter: int = 8,
+) -> Attractor:
+    """``attractor`` at every row of ``qs`` (n, 3) for the walkers ``params`` (batch shape
+    (n,)); equal to ``jax.vmap(attractor)`` but about twice as fast on an atlas.
+
+    Vmapped code runs in lockstep, so the costly walks are only done where they are needed:
+    first Newton for period 1 on the whole batch (one compiled program); where it gives a
+    stable gait that is the attractor. The rest (unstable or no fixed point, falls, period
+    > 1) walk in sub-batches of ``sub_batch`` (padded, so one more compiled program), ordered
+    by Newton's residual so that walkers likely to fall share a sub-batch: once every walker
+    of a sub-batch has failed, the remaining steps are skipped."""
+    qs = jnp.asarray(qs, jnp.float64)
+    newton, first = _newton_batch(qs, params, config, tol, newton_iter)
+    result = jax.tree_util.tree_map(np.array, first)
+    rest = np.flatnonzero(result.status != Status.OK)
+    rest = rest[np.argsort(np.asarray(newton.residual)[rest], kind="stable")]
+    for start in range(0, len(rest), sub_batch):
+        index = rest[start : start + sub_batch]
+        padded = np.concatenate([index, np.repeat(index[:1], sub_batch - len(index))])
+        take = lambda x: x[padded]  # noqa: E731
+        out = _leave_batch(
+            jax.tree_util.tree_map(take, newton), qs[padded], jax.tree_util.tree_map(take, params),
+            n_iter, detect_tol, tol, newton_steps, config,
+        )
+        for name in Attractor.__dataclass_fields__:
+            getattr(result, name)[index] = np.asarray(getattr(out, name))[: len(index)]
+    return jax.tree_util.tree_map(jnp.asarray, result)

@@ -141,9 +141,6 @@ def _atlas(args):
     else:
         raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
 
-    def progress(done, total):
-        print(f"\ratlas: {done}/{total} points", end="" if done < total else "\n", file=sys.stderr, flush=True)
-
     executor = None
     if args.workers > 1:
         import multiprocessing
@@ -151,8 +148,8 @@ def _atlas(args):
 
         executor = ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=args.iter, chunk_size=args.chunk,
-                       executor=executor, store=args.store, progress=progress)
+        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=args.iter, chunk_size=args.chunk, workers=args.workers,
+                       executor=executor, store=args.store, progress=True)
     finally:
         if executor is not None:
             executor.shutdown()
@@ -166,9 +163,11 @@ def _atlas(args):
 def _plot(args):
     import xarray as xr
 
+    from .figures import fig3_samples
     from .plotting import plot_atlas
 
-    plot_atlas(xr.load_dataset(args.atlas), path=args.output)
+    ds = xr.load_dataset(args.atlas)
+    plot_atlas(ds, samples=() if args.no_insets else fig3_samples(ds), path=args.output)
     print(f"figure written to {args.output}")
     return 0
 
@@ -194,9 +193,10 @@ def build_parser():
     sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
     sweep.set_defaults(run=_atlas)
 
-    plot = sub.add_parser("plot", help="plot an atlas file: period regions and R1/R2/R3 boundaries")
+    plot = sub.add_parser("plot", help="plot an atlas file (paper Fig. 3): period regions, R2/R3 boundaries, force insets")
     plot.add_argument("atlas", help="netCDF file written by tcaacg atlas")
     plot.add_argument("-o", "--output", default="atlas.png", help="figure file (png or pdf)")
+    plot.add_argument("--no-insets", action="store_true", help="leave out the force insets of sample gaits (a)-(d)")
     plot.set_defaults(run=_plot)
     return parser
 

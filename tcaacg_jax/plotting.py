@@ -55,31 +55,68 @@ def plot_stride(stride: Stride, title: str = "", path=None):
 PERIOD_COLOURS = {1: "teal", 2: "cyan", 4: "olive", 8: "orange"}  # the paper's S_1, S_2, S_4, S_8
 
 
-def plot_atlas(ds, path=None):
-    """Period regions S_1/S_2/S_4/S_8 of an atlas dataset in the paper's colours (stable gaits
-    only; white: no stable gait), with the R2 (spring enabled in single support) and R3 (spring
-    extending in single support) boundaries. Returns the figure."""
+def plot_forces(ax, stride: Stride, label: str = ""):
+    """One Fig. 3 inset: F_p and F_i over the single support of a stride, the trigger instant
+    (dashed) and the pushoff phase (purple) shaded."""
+    single = stride.phase < 2
+    ax.plot(stride.t[single], stride.F_p[single], color="C3", lw=1.2, label=r"$F_p$")
+    ax.plot(stride.t[single], stride.F_i[single], color="C0", lw=1.2, label=r"$F_i$")
+    t = stride.t[stride.phase == 1]
+    if len(t):
+        ax.axvspan(t.min(), t.max(), color=PUSHOFF_COLOUR, alpha=0.3, lw=0)
+    if np.isfinite(stride.trigger_time):
+        ax.axvline(stride.trigger_time, color="k", ls="--", lw=1)
+    ax.set_xlim(0.0, stride.strike_time)
+    ax.set_title(label, fontsize=8, loc="left")
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+
+
+def plot_atlas(ds, samples=(), path=None):
+    """Paper Fig. 3: the period regions S_1/S_2/S_4/S_8 of an atlas dataset in the paper's
+    colours (stable gaits only; white: no stable gait), the R2 (spring enabled in single
+    support) and R3 (spring extending in single support) boundaries, and, for each of
+    ``samples`` (``(label, x, y, Stride)``, at most four), a marker and an inset of the forces
+    on the spring over that gait's stride. Returns the figure."""
     from matplotlib.colors import ListedColormap
 
-    y_name, x_name = ds["status"].dims
+    # The first swept coordinate (r0 in the paper) runs along x; arrays are (x, y), hence .T.
+    x_name, y_name = ds["status"].dims
     x, y = ds[x_name].values, ds[y_name].values
-    walking = (ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)
-    period = np.where(walking, ds["period"].values, 0)
+    walking = ((ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)).T
+    period = np.where(walking, ds["period"].values.T, 0)
     category = np.select([period == p for p in PERIOD_COLOURS], list(range(1, 5)), 0)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    if samples:
+        fig = plt.figure(figsize=(11.0, 5.2), constrained_layout=True)
+        grid = fig.add_gridspec(2, 4)
+        ax = fig.add_subplot(grid[:, :2])
+        insets = [fig.add_subplot(grid[i // 2, 2 + i % 2]) for i in range(len(samples))]
+    else:
+        fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+        insets = []
     cmap = ListedColormap(["white"] + list(PERIOD_COLOURS.values()))
     ax.pcolormesh(x, y, category, cmap=cmap, vmin=-0.5, vmax=4.5, shading="nearest")
-    klass = np.where(walking, ds["pushoff_class"].values, np.nan)
-    if len(x) > 1 and len(y) > 1:
+    klass = np.where(walking, ds["pushoff_class"].values.T, np.nan)
+    if len(x) > 1 and len(y) > 1 and np.any(walking):
         for level, style, label in ((0.5, "--", "R2: enabled in SS"), (1.5, "-", "R3: extending in SS")):
             if np.nanmin(klass) < level < np.nanmax(klass):
                 ax.contour(x, y, np.nan_to_num(klass, nan=-1.0), levels=[level], colors="k", linestyles=style)
                 ax.plot([], [], "k" + style, label=label)
     for p, colour in PERIOD_COLOURS.items():
         ax.fill_between([], [], color=colour, label=f"$S_{p}$: stable period {p}")
+    for (label, sx, sy, stride), inset in zip(samples, insets):
+        ax.plot(sx, sy, "o", mfc="white", mec="k", ms=5)
+        ax.annotate(f"({label})", (sx, sy), xytext=(4, 4), textcoords="offset points", fontsize=9)
+        plot_forces(inset, stride, f"({label}) {x_name}={sx:.3g}, {y_name}={sy:.3g}")
+    if insets:
+        insets[0].legend(fontsize=7, loc="best")
+        for inset in insets[-2:]:
+            inset.set_xlabel("time since liftoff [s]", fontsize=8)
+        for inset in insets[::2]:
+            inset.set_ylabel("force [N]", fontsize=8)
     ax.set_xlabel(x_name)
     ax.set_ylabel(y_name)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=3, frameon=False)
     ax.set_title(f"stable gaits ({ds.attrs.get('mode', '')}, k = {ds.attrs.get('k', '')} N/m)", fontsize=10)
     if path is not None:
         fig.savefig(path, dpi=150)

@@ -81,3 +81,27 @@ def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
         out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor())
     np.testing.assert_array_equal(out["status"], one_chunk["status"])
     np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
+
+
+def test_paper_numbers_read_the_atlas_by_the_papers_definitions():
+    import xarray as xr
+
+    from tcaacg_jax.figures import paper_numbers
+
+    r0, trig = np.array([0.07, 0.08, 0.11, 0.14]), np.array([-0.45, -0.35, -0.19])
+    status = np.zeros((4, 3), int)
+    status[3, 0] = tc.Status.FALL_BACK
+    eig = np.full((4, 3), 0.5)
+    eig[3, 2] = 1.2  # walks at r0 0.14, trig -0.19 but unstable
+    klass = np.array([[0, 1, 1], [0, 2, 2], [2, 2, 2], [2, 2, 2]])
+    speed = np.array([[0.5] * 3, [0.6] * 3, [0.9, 1.0, 1.1], [1.2, 1.3, 1.4]])
+    dims = ("r0", "trig")
+    ds = xr.Dataset(
+        {"status": (dims, status), "max_abs_eig": (dims, eig), "pushoff_class": (dims, klass), "speed": (dims, speed)},
+        coords={"r0": r0, "trig": trig},
+    )
+    numbers = paper_numbers(ds)
+    assert numbers["extension_r0"] == 0.08
+    assert numbers["max_stable_r0_at_trig_-0.19"] == 0.11
+    assert numbers["max_stable_r0_by_trig"] == {-0.45: 0.11, -0.35: 0.14, -0.19: 0.11}
+    assert numbers["speed_range_p_ssp"] == (1.0, 1.3)  # r0 > 0.1 and -0.4 < trig < -0.1, stable

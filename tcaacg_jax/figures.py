@@ -1,0 +1,101 @@
+"""The paper's figures from atlas datasets: what to plot, chosen by the paper's definitions.
+
+``plotting.py`` draws; this module decides which gaits a figure shows and computes what it
+needs (strides) from an atlas dataset written by ``atlas.to_dataset``.
+"""
+
+import numpy as np
+
+from .params import Params
+from .status import PushoffClass, Status
+
+FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
+
+
+def point_params(ds, index: tuple) -> Params:
+    """The walker at grid ``index`` of an atlas dataset (swept coordinates + attributes)."""
+    dims = ds["status"].dims
+    values = {f: float(ds.attrs[f]) for f in FIELDS if f in ds.attrs}
+    values.update({d: float(ds[d].values[i]) for d, i in zip(dims, index)})
+    return Params(mode=ds.attrs.get("mode", "spring"), **values)
+
+
+def _by_centrality(mask: np.ndarray) -> list:
+    """Indices where ``mask`` holds, nearest the centre of that region first (grid units)."""
+    cells = np.argwhere(mask)
+    if not len(cells):
+        return []
+    centre = np.median(cells, axis=0)
+    return [tuple(c) for c in cells[np.argsort(np.sum((cells - centre) ** 2, axis=1), kind="stable")]]
+
+
+def fig3_samples(ds, tries: int = 12) -> list:
+    """The paper's sample gaits (a)-(d) of Fig. 3, found in an atlas by their definitions:
+
+    (a) pushoff in single support, starting after the trigger (F_p overtakes F_i later);
+    (b) triggered, but F_p never overtakes F_i before heel strike (R2 only);
+    (c) pushoff in single support at the trigger instant (F_p > F_i already);
+    (d) not triggered in single support (R1).
+
+    Each is the stable period-1 gait of its kind nearest the middle of its region; (a) and (c)
+    both lie in R3 and are told apart by the strides of up to ``tries`` gaits spread over it. Returns
+    ``[(label, x, y, Stride)]`` for the kinds the atlas has, x and y the values of its two
+    swept coordinates (in dimension order)."""
+    from .simulate import stride
+
+    dims = ds["status"].dims
+    stable = (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1) & (ds["period"].values == 1)
+    klass = ds["pushoff_class"].values
+    found = {}
+
+    def sample(index):
+        s = stride(ds["fixed_point"].values[index], point_params(ds, index))
+        x, y = (float(np.round(ds[d].values[i], 12)) + 0.0 for d, i in zip(dims, index))  # no -1e-16
+        return x, y, s
+
+    for label, kind in (("b", PushoffClass.TRIG), ("d", PushoffClass.NONE)):
+        for index in _by_centrality(stable & (klass == kind))[:tries]:
+            found[label] = sample(index)
+            if found[label][2].status == Status.OK:
+                break
+    r3 = _by_centrality(stable & (klass == PushoffClass.EXT))
+    for index in r3[:: max(1, len(r3) // tries)]:  # spread over R3: (a) and (c) lie apart
+        x, y, s = sample(index)
+        label = "c" if abs(s.pushoff_time - s.trigger_time) <= 1e-6 else "a"
+        if s.status == Status.OK and label not in found:
+            found[label] = (x, y, s)
+        if "a" in found and "c" in found:
+            break
+    return [(label, *found[label]) for label in "abcd" if label in found and found[label][2].status == Status.OK]
+
+
+def stable_mask(ds) -> np.ndarray:
+    """Grid points with a stable gait of any period (status OK, lambda_max < 1)."""
+    return (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1)
+
+
+def paper_numbers(ds) -> dict:
+    """The numbers the paper reads off its k = 100 atlas (Fig. 3, 4), from an atlas over
+    (r0, trig):
+
+    ``extension_r0``: the smallest r0 of a stable gait whose spring extends in single support
+    (class R3; paper 0.078 m); ``max_stable_r0_at_trig_-0.19``: the largest r0 with a stable
+    gait at the trig nearest -0.19 (paper 0.1435 m); ``max_stable_r0_by_trig``: that largest r0
+    for every trig (its jump near -0.4 is the paper's); ``speed_range_p_ssp``: min and max
+    speed of stable gaits in r0 > 0.1, -0.4 < trig < -0.1 (paper 0.8-1.2 m/s)."""
+    r0, trig = ds["r0"].values, ds["trig"].values
+    stable = stable_mask(ds)
+    if ds["status"].dims[0] != "r0":
+        raise ValueError(f"paper_numbers needs an atlas over (r0, trig), got dims {ds['status'].dims}")
+    ext = stable & (ds["pushoff_class"].values == PushoffClass.EXT)
+    max_r0 = np.array([r0[stable[:, j]].max() if stable[:, j].any() else np.nan for j in range(len(trig))])
+    j19 = int(np.argmin(np.abs(trig + 0.19)))
+    region = stable & (r0[:, None] > 0.1) & (trig[None, :] > -0.4) & (trig[None, :] < -0.1)
+    speed = ds["speed"].values[region]
+    return {
+        "extension_r0": float(r0[ext.any(axis=1)].min()) if ext.any() else np.nan,
+        "trig_nearest_-0.19": float(trig[j19]),
+        "max_stable_r0_at_trig_-0.19": float(max_r0[j19]),
+        "max_stable_r0_by_trig": dict(zip(trig.round(6).tolist(), max_r0.tolist())),
+        "speed_range_p_ssp": (float(speed.min()), float(speed.max())) if speed.size else (np.nan, np.nan),
+    }

@@ -1,0 +1,431 @@
+"""Gradient-based design of the walker: the best gait for a cost or speed constraint.
+
+Two problems over a subset ``vary`` of the ``Params`` fields, theta, within box bounds
+``lo <= theta <= hi``, at the period-P gait ``q*(theta)`` (``sensitivity.gait_metrics``):
+
+    objective "speed":  maximise V(theta)     subject to  mCoT(theta) <= c,
+    objective "mcot":   minimise mCoT(theta)  subject to  V(theta) >= v,
+
+both also subject to ``lambda_max(theta) <= 1 - margin`` (a stability margin). V is the
+gait's speed [m/s], mCoT its mechanical cost of transport (dimensionless), lambda_max the
+largest modulus of the eigenvalues of the return map's Jacobian at q*.
+
+Method (every piece documented where it is implemented):
+
+- **Scaling and bounds** (``_to_unit``): theta = lo + (hi - lo) u with u in [0, 1]^n; the
+  optimiser works on u and projects onto the box by clipping. Objective and constraints are
+  dimensionless: f = -V / V_0 or mCoT / mCoT_0 (V_0, mCoT_0 at the start), g_1 = mCoT / c - 1
+  or 1 - V / v, g_2 = lambda_max - (1 - margin); feasible means g <= 0.
+- **Constraints** by the augmented Lagrangian (Powell-Hestenes-Rockafellar, ``_lagrangian``)
+
+      L_rho(u; mu) = f(u) + 1/(2 rho) sum_j [max(0, mu_j + rho g_j(u))^2 - mu_j^2],
+
+  minimised over u for fixed multipliers mu >= 0 and weight rho; then
+  ``mu <- max(0, mu + rho g)`` and, unless the violation fell to a quarter, ``rho <- 10 rho``.
+- **Steps** by Rprop (``optax.scale_by_rprop``) on the projected gradient of L_rho: each
+  coordinate moves by its own step size, grown x1.2 while its gradient keeps its sign and
+  halved when it flips. The gradient's magnitude is never used, only its sign, which suits a
+  handful of coordinates whose derivatives jump at event boundaries, and the step sizes give
+  the convergence test: L_rho is minimised once every step size is below ``xtol`` (or the
+  coordinate sits on a bound it is pushed against).
+- **Walking region and warm starts**: every trial point solves for q* by Newton
+  (``gait_metrics``) from the last accepted point's q* moved along the tangent
+  ``dq*/dtheta`` (a first-order continuation predictor: basins are small). A trial walks
+  when Newton converged, every step of the orbit walks, lambda_max < 1 and all derivatives
+  are finite. A trial that does not is backtracked: the step is halved (up to
+  ``max_halvings`` times) from the last good point; an accepted halved step scales the
+  Rprop step sizes down by the same factor.
+- **Gradients** by the implicit function theorem: ``gait_metrics`` differentiated in forward
+  mode (``jax.jacfwd``) with respect to theta, for V, mCoT, lambda_max and q*.
+
+Batched design. Many problems (start points, constraint values, bounds) run in lockstep:
+each iteration is *one* vmapped, jitted evaluation of ``gait_metrics`` and its derivatives
+over all problems (``evaluate``), and the optimiser's arithmetic is batched numpy. Vmapping
+the whole optimiser loop instead would put every problem's Newton solves and backtracking in
+one program and make each problem wait for the slowest; the loop here is in Python, so a
+problem that has finished or failed is not solved again (its slot in the batch repeats a
+running problem's evaluation, whose result is discarded: a failing orbit can be much slower
+than a walking one). The compiled evaluation depends on the batch size, ``vary``, ``period``,
+``config`` and the Newton settings (about 1-1.5 min to compile on 2 CPU cores): keep these
+fixed across calls to reuse it.
+
+Outcome per problem (``OptStatus``): the optimum is the last accepted point.
+"""
+
+import dataclasses
+import enum
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .params import Params
+from .poincare import DEFAULT_CONFIG
+from .sensitivity import PARAMETER_FIELDS, GaitMetrics, Smoothness, gait_metrics
+from .solver import SolverConfig
+from .status import Status
+
+OBJECTIVES = ("speed", "mcot")
+
+DEFAULT_BOUNDS = {"trig": (-0.6, 0.3), "r0": (0.0, 0.16), "k": (20.0, 500.0)}
+"""Box bounds of the commonly varied fields [rad, m, N/m]: trig and r0 span the atlas of the
+paper's Fig. 3 (walking gaits lie inside, for k = 100 N/m)."""
+
+
+class OptStatus(enum.IntEnum):
+    """How an optimisation ended (``Optimum.status``)."""
+
+    CONVERGED = 0  # L_rho minimised, constraints met (to feas_tol), KKT point, smooth there
+    INFEASIBLE = 1  # ended with a constraint violated: no gait reached meets it
+    NO_GAIT = 2  # no stable period-P gait at the start (Newton failed or lambda_max >= 1)
+    LEFT_WALKING_REGION = 3  # feasible, but every step, halved max_halvings times, left the region
+    NOT_SMOOTH = 4  # converged where the gait is not smooth in theta (gait_metrics.smooth False)
+    MAX_EVALS = 5  # feasible, the evaluation budget ran out before convergence
+
+
+OPT_STATUS_NAMES = tuple(s.name.lower() for s in OptStatus)
+_RUNNING = -1
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Optimiser settings; lengths and step sizes are in the unit box u (see module).
+
+    step: Rprop's initial step size (0.02: 0.018 rad of trig in the default bounds).
+    max_step: Rprop's largest step size (basins are small: the warm start needs short steps).
+    xtol: L_rho is minimised when every step size is below it (1e-4: 9e-5 rad of trig).
+    restart_step: step size after a multiplier update.
+    feas_tol: largest constraint value accepted as feasible (relative for g_1: mCoT within
+        1e-4 c of c; absolute for g_2).
+    rho, rho_growth, rho_max: the augmented Lagrangian's initial weight, its growth factor
+        when the violation did not fall to a quarter, and its largest value; a violation left
+        when rho = rho_max and L_rho is minimised ends the problem as infeasible.
+    max_outer: most multiplier updates.
+    max_halvings: halvings of a step that leaves the walking region before giving up.
+    max_evals: evaluations of the gait and its gradient per problem (the start included).
+    """
+
+    step: float = 0.02
+    max_step: float = 0.05
+    xtol: float = 1e-4
+    restart_step: float = 2e-3
+    feas_tol: float = 1e-4
+    rho: float = 10.0
+    rho_growth: float = 10.0
+    rho_max: float = 1e5
+    max_outer: int = 30
+    max_halvings: int = 6
+    max_evals: int = 300
+
+
+class Evaluation(eqx.Module):
+    """``gait_metrics`` at a batch of points with the derivatives the optimiser uses.
+
+    metrics: ``GaitMetrics`` (batched (B,)); d_speed, d_mcot, d_max_abs_eig: their gradients
+    with respect to theta, (B, n) [per unit of each field]; d_q: dq*/dtheta, (B, 3, n)."""
+
+    metrics: GaitMetrics
+    d_speed: jax.Array
+    d_mcot: jax.Array
+    d_max_abs_eig: jax.Array
+    d_q: jax.Array
+
+
+class Optimum(eqx.Module):
+    """Result of ``optimise`` per problem (batched (B,), numpy arrays).
+
+    params: the optimum (the last accepted point; the start where there was no gait).
+    theta: its values of the ``vary`` fields, (B, n).
+    metrics: ``GaitMetrics`` there (for NO_GAIT: of the failed start, its flags say why).
+    status: ``OptStatus`` code.
+    evaluations: evaluations of the gait and its gradient used (each a Newton solve for q*
+        and forward-mode derivatives of the map: "map-gradient evaluations").
+    steps: accepted steps.
+    constraints: (B, 2) [g_1, g_2] at the optimum (see module; <= feas_tol is feasible).
+    multipliers: (B, 2) the augmented Lagrangian's mu.
+    kkt: the infinity norm of the projected gradient of the Lagrangian f + mu.g in the unit
+        box, the stationarity residual at the optimum.
+    vary: the field names (static).
+    """
+
+    params: Params
+    theta: np.ndarray
+    metrics: GaitMetrics
+    status: np.ndarray
+    evaluations: np.ndarray
+    steps: np.ndarray
+    constraints: np.ndarray
+    multipliers: np.ndarray
+    kkt: np.ndarray
+    vary: tuple = eqx.field(static=True)
+
+
+def _with_values(params, names, theta):
+    """``params`` with the fields ``names`` set to ``theta[..., i]`` (no range check)."""
+    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(theta[..., i] for i in range(len(names))))
+
+
+@eqx.filter_jit
+def _evaluate(theta, q_guess, params, names, period, config, tol, max_iter):
+    def one(theta, q_guess, params):
+        def f(theta):
+            m = gait_metrics(_with_values(params, names, theta), q_guess, period, config, tol, max_iter)
+            return (m.speed, m.mcot, m.max_abs_eig, m.q), m
+
+        (d_speed, d_mcot, d_eig, d_q), m = jax.jacfwd(f, has_aux=True)(theta)
+        return Evaluation(m, d_speed, d_mcot, d_eig, d_q)
+
+    return jax.vmap(one)(theta, q_guess, params)
+
+
+def evaluate(
+    params: Params,
+    theta,
+    q_guess,
+    vary: Sequence[str],
+    period: int = 1,
+    config: SolverConfig = DEFAULT_CONFIG,
+    tol: float = 1e-9,
+    max_iter: int = 30,
+) -> Evaluation:
+    """The gaits at ``params`` with the fields ``vary`` set to ``theta`` and the gradients of
+    their speed, mCoT, lambda_max and fixed point with respect to theta.
+
+    Args:
+        params: a batch of walkers, ``params.shape == (B,)``.
+        theta: (B, n) values of the fields ``vary`` [their units].
+        q_guess: (B, 3) Newton's starts.
+        vary, period, config, tol, max_iter: static (one compilation per setting and B).
+
+    One jitted program: ``jax.vmap`` over the batch of ``jax.jacfwd`` of ``gait_metrics``
+    (the implicit function theorem, ``sensitivity``). The result is numpy."""
+    _check_vary(vary)
+    ev = _evaluate(jnp.asarray(theta, jnp.float64), jnp.asarray(q_guess, jnp.float64), params, tuple(vary), period, config, tol, max_iter)
+    return jax.tree_util.tree_map(np.asarray, ev)
+
+
+def _check_vary(vary):
+    bad = [n for n in vary if n not in PARAMETER_FIELDS]
+    if not vary or bad or len(set(vary)) != len(vary):
+        raise ValueError(f"vary must name distinct Params fields {PARAMETER_FIELDS}, got {tuple(vary)}")
+
+
+def walks(ev: Evaluation) -> np.ndarray:
+    """Which points of an evaluation are in the walking region: Newton converged, every step
+    of the orbit walks, the gait is stable (lambda_max < 1), and the values and derivatives
+    the optimiser uses are finite."""
+    m = ev.metrics
+    numbers = [m.speed, m.mcot, m.max_abs_eig, ev.d_speed, ev.d_mcot, ev.d_max_abs_eig, ev.d_q.reshape(len(m.speed), -1)]
+    finite = np.all(np.concatenate([np.reshape(x, (len(m.speed), -1)) for x in numbers], axis=1) < np.inf, axis=1)
+    finite &= ~np.any(np.isnan(np.concatenate([np.reshape(x, (len(m.speed), -1)) for x in numbers], axis=1)), axis=1)
+    return m.converged & (m.status == Status.OK) & (m.max_abs_eig < 1) & finite
+
+
+def _to_unit(theta, lo, hi):
+    """u = (theta - lo) / (hi - lo) in [0, 1]; 0 for a field fixed by lo == hi."""
+    span = hi - lo
+    return np.where(span > 0, (theta - lo) / np.where(span > 0, span, 1.0), 0.0)
+
+
+def _problem(ev, objective, bound, margin, refs):
+    """Objective and constraints (dimensionless, see module) and their theta-gradients:
+    ``f (B,), g (B, 2), df (B, n), dg (B, 2, n)``. A bound of inf (speed) or 0 (mcot) means
+    no g_1 (it is then -1 with zero gradient)."""
+    m = ev.metrics
+    has = np.isfinite(bound) & (bound > 0)
+    b = np.where(has, bound, 1.0)[:, None]
+    if objective == "speed":
+        f, df = -m.speed / refs, -ev.d_speed / refs[:, None]
+        g1, dg1 = m.mcot / b[:, 0] - 1, ev.d_mcot / b
+    else:
+        f, df = m.mcot / refs, ev.d_mcot / refs[:, None]
+        g1, dg1 = 1 - m.speed / b[:, 0], -ev.d_speed / b
+    g1, dg1 = np.where(has, g1, -1.0), np.where(has[:, None], dg1, 0.0)
+    g = np.stack([g1, m.max_abs_eig - (1 - margin)], axis=1)
+    return f, g, df, np.stack([dg1, ev.d_max_abs_eig], axis=1)
+
+
+def _lagrangian(df, dg, g, mu, rho, span):
+    """The gradient of L_rho in the unit box, ``span * (df + sum_j mu_hat_j dg_j)``, and the
+    multiplier estimate ``mu_hat = max(0, mu + rho g)`` (the KKT multipliers at a minimiser
+    of L_rho)."""
+    mu_hat = np.maximum(0.0, mu + rho[:, None] * g)
+    return span * (df + np.einsum("bj,bjn->bn", mu_hat, dg)), mu_hat
+
+
+def _project(u, grad, span):
+    """The projected gradient: zero for a fixed field and for a coordinate on a bound that the
+    descent direction -grad points out of."""
+    out = ((u <= 0) & (grad > 0)) | ((u >= 1) & (grad < 0)) | (span <= 0)
+    return np.where(out, 0.0, grad)
+
+
+def _select(mask, new, old):
+    """Per problem (leading axis) ``new`` where mask else ``old``, over a pytree."""
+    return jax.tree_util.tree_map(lambda a, b: np.where(np.reshape(mask, (-1,) + (1,) * (np.ndim(a) - 1)), a, b), new, old)
+
+
+def optimise(
+    start: Params,
+    q_guess,
+    objective: str,
+    bound,
+    vary: Sequence[str] = ("trig",),
+    margin: float = 0.05,
+    bounds: dict | None = None,
+    period: int = 1,
+    config: SolverConfig = DEFAULT_CONFIG,
+    tol: float = 1e-9,
+    max_iter: int = 30,
+    settings: Settings = Settings(),
+) -> Optimum:
+    """Maximise speed subject to mCoT <= bound, or minimise mCoT subject to V >= bound, with
+    lambda_max <= 1 - margin, over the fields ``vary`` within ``bounds``, for a batch of
+    problems at once (module docstring: the method).
+
+    Args:
+        start: the start points, ``Params`` of shape (B,); the fields not in ``vary`` stay
+            fixed. Broadcast with ``bound``: a shape-() start with B bounds runs B problems.
+        q_guess: (B, 3) or (3,) Newton's start for the period-P fixed point at each start
+            (e.g. from ``find_gait``; basins are small).
+        objective: ``"speed"`` (bound = the mCoT cap c) or ``"mcot"`` (bound = the least
+            speed v [m/s]); bound inf (speed) or 0 (mcot) for no such constraint. Scalar or
+            (B,).
+        vary: the ``Params`` fields to optimise, e.g. ``("trig",)`` or ``("trig", "r0", "k")``.
+        margin: stability margin, lambda_max <= 1 - margin.
+        bounds: ``{field: (lo, hi)}`` [units of the field], each scalar or (B,); default
+            ``DEFAULT_BOUNDS``. lo == hi fixes the field for that problem.
+        period, config, tol, max_iter: the gait (``gait_metrics``); static.
+        settings: ``Settings``.
+
+    Returns:
+        ``Optimum``, one entry per problem. A start without a stable gait ends as NO_GAIT
+        after one evaluation; no problem raises or returns NaN parameters.
+
+    Raises:
+        ValueError: an unknown objective or field, a field without bounds, bounds outside
+            the field's valid range or a start outside its bounds.
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    _check_vary(vary)
+    vary = tuple(vary)
+    bounds = {**DEFAULT_BOUNDS, **(bounds or {})}
+    if missing := [n for n in vary if n not in bounds]:
+        raise ValueError(f"no bounds for {missing}: pass bounds={{name: (lo, hi)}}")
+    if not 0 <= margin < 1:
+        raise ValueError(f"margin must be in [0, 1), got {margin}")
+    # Broadcast the problems to one batch of B.
+    bound = np.asarray(bound, np.float64)
+    batch = np.broadcast_shapes(start.shape, bound.shape, *(np.shape(bounds[n][0]) for n in vary), *(np.shape(bounds[n][1]) for n in vary))
+    if len(batch) > 1:
+        raise ValueError(f"problems must form one batch (B,), got shape {batch}")
+    size = batch[0] if batch else 1
+    start = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (size,)), start)
+    bound = np.broadcast_to(bound, (size,))
+    q = np.array(np.broadcast_to(np.asarray(q_guess, np.float64), (size, 3)))
+    lo = np.stack([np.broadcast_to(np.asarray(bounds[n][0], np.float64), (size,)) for n in vary], axis=1)
+    hi = np.stack([np.broadcast_to(np.asarray(bounds[n][1], np.float64), (size,)) for n in vary], axis=1)
+    theta = np.stack([np.asarray(getattr(start, n)) for n in vary], axis=1)
+    _check_bounds(start, vary, lo, hi, theta)
+    span = hi - lo
+
+    def run(theta, q):
+        return evaluate(start, theta, q, vary, period, config, tol, max_iter)
+
+    s = settings
+    ev = run(theta, q)
+    evaluations = np.ones(size, np.int64)
+    steps = np.zeros(size, np.int64)
+    status = np.where(walks(ev), _RUNNING, OptStatus.NO_GAIT)
+    refs = np.where(status == _RUNNING, ev.metrics.speed if objective == "speed" else ev.metrics.mcot, 1.0)
+    refs = np.where(refs > 0, refs, 1.0)
+    u = _to_unit(theta, lo, hi)
+    rprop = optax.scale_by_rprop(s.step, eta_minus=0.5, eta_plus=1.2, min_step_size=0.1 * s.xtol, max_step_size=s.max_step)
+    state = jax.tree_util.tree_map(np.asarray, rprop.init(u))
+    mu = np.zeros((size, 2))
+    rho = np.full(size, s.rho)
+    violation = np.full(size, np.inf)
+    outer = np.zeros(size, np.int64)
+
+    while np.any(status == _RUNNING):
+        running = status == _RUNNING
+        f, g, df, dg = _problem(ev, objective, bound, margin, refs)
+        # L_rho minimised: test for a KKT point, else update the multipliers (no evaluation
+        # needed), possibly several times.
+        while True:
+            grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
+            pg = _project(u, grad, span)
+            inner_done = running & np.all((state.step_sizes < s.xtol) | (pg == 0), axis=1)
+            if not np.any(inner_done):
+                break
+            feasible = np.max(g, axis=1) <= s.feas_tol
+            complementary = np.all(mu_hat * np.abs(g) <= s.feas_tol, axis=1)
+            kkt_point = inner_done & feasible & complementary
+            status = np.where(kkt_point, np.where(_is_smooth(ev, mu_hat), OptStatus.CONVERGED, OptStatus.NOT_SMOOTH), status)
+            status = np.where(inner_done & ~kkt_point & ~feasible & (rho >= s.rho_max), OptStatus.INFEASIBLE, status)
+            status = np.where(inner_done & (outer >= s.max_outer), _final(g, s, OptStatus.MAX_EVALS), status)
+            update = inner_done & (status == _RUNNING)
+            worst = np.max(np.maximum(g, 0.0), axis=1)
+            rho = np.where(update & (worst > 0.25 * violation), np.minimum(rho * s.rho_growth, s.rho_max), rho)
+            violation = np.where(update, worst, violation)
+            mu = np.where(update[:, None], mu_hat, mu)
+            outer = outer + update
+            restart = optax.ScaleByRpropState(np.full_like(u, s.restart_step), np.zeros_like(u))
+            state = _select(update, restart, state)
+            running = status == _RUNNING
+        if not np.any(running):
+            break
+        # One Rprop step per running problem. On a sign flip Rprop returns a zero step (and
+        # forgets the flip): take the step it proposes next from the same gradient.
+        step, new_state = jax.tree_util.tree_map(np.asarray, rprop.update(pg, state))
+        idle = np.all(step == 0, axis=1) & np.any(pg != 0, axis=1)
+        again, again_state = jax.tree_util.tree_map(np.asarray, rprop.update(pg, new_state))
+        step, new_state = _select(idle, (again, again_state), (step, new_state))
+        scale = np.ones(size)
+        # Backtracking: halve the step until the trial walks (or give up).
+        pending = running.copy()
+        while np.any(pending):
+            u_trial = np.clip(u - scale[:, None] * step, 0.0, 1.0)
+            theta_trial = lo + span * u_trial
+            guess = q_of(ev) + np.einsum("bin,bn->bi", ev.d_q, theta_trial - theta)
+            first = np.argmax(pending)
+            # Finished problems repeat the first pending one's inputs (their result is dropped).
+            index = np.where(pending, np.arange(size), first)
+            trial = run(theta_trial[index], guess[index])
+            trial = jax.tree_util.tree_map(lambda x: x[np.argsort(index, kind="stable")] if False else x, trial)
+            evaluations = evaluations + pending
+            ok = pending & walks(trial) & (index == np.arange(size))
+            # Accept: the trial becomes the current point.
+            ev = _select(ok, trial, ev)
+            theta, u = np.where(ok[:, None], theta_trial, theta), np.where(ok[:, None], u_trial, u)
+            scaled = new_state._replace(step_sizes=new_state.step_sizes * scale[:, None])
+            state = _select(ok, scaled, state)
+            steps = steps + ok
+            pending &= ~ok
+            scale = np.where(pending, 0.5 * scale, scale)
+            gave_up = pending & (scale < 0.5**s.max_halvings)
+            g_now = _problem(ev, objective, bound, margin, refs)[1]
+            status = np.where(gave_up, _final(g_now, s, OptStatus.LEFT_WALKING_REGION), status)
+            spent = (status == _RUNNING) & (evaluations >= s.max_evals)
+            status = np.where(spent, _final(g_now, s, OptStatus.MAX_EVALS), status)
+            pending &= status == _RUNNING
+    f, g, df, dg = _problem(ev, objective, bound, margin, refs)
+    grad, mu_hat = _lagrangian(df, dg, g, mu, np.zeros(size), span)
+    kkt = np.max(np.abs(_project(u, grad, span)), axis=1)
+    walked = status != OptStatus.NO_GAIT
+    return Optimum(
+        params=_with_values(start, vary, jnp.asarray(theta)),
+        theta=theta,
+        metrics=ev.metrics,
+        status=status.astype(np.int32),
+        evaluations=evaluations,
+        steps=steps,
+        constraints=np.where(walked[:, None], g, np.nan),
+        multipliers=mu,
+        kkt=np.where(walked, kkt, np.nan),
+        vary=vary,
+    )
