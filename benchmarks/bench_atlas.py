@@ -191,9 +191,9 @@ def main():
     import tcaacg_jax as tc
 
     sizes = [int(s) for s in args.sizes.split(",")]
-    starts, fields, picked = sample(ds, max(sizes + [args.scipy_points]))
-    rates = {}
-    for n in sizes:
+    starts, fields, _ = sample(ds, max(sizes + [args.scipy_points]))
+    rates, statuses = {}, None
+    for n in sorted(sizes):
         q, p = jnp.asarray(starts[:n]), tc.Params(**{f: v[:n] for f, v in fields.items()})
         t = time.perf_counter()
         jax.block_until_ready(tc.attractors_batch(q, p, N_ITER))
@@ -202,6 +202,7 @@ def main():
         a = jax.block_until_ready(tc.attractors_batch(q, p, N_ITER))
         seconds = time.perf_counter() - t
         rates[n] = n / seconds
+        statuses = np.asarray(a.status)
         print(f"JAX attractors_batch {n:4d} points: {rates[n]:7.1f} points/s on 1 process "
               f"(first call {first:.1f} s: compile {first - seconds:.1f} s); walk {float(np.mean(np.asarray(a.status) == 0)):.0%}")
 
@@ -209,7 +210,7 @@ def main():
     t = time.perf_counter()
     results = [scipy_attractor(starts[i], dict({f: float(v[i]) for f, v in fields.items()}, mode="spring")) for i in range(m)]
     scipy_rate = m / (time.perf_counter() - t)
-    same = sum(r[0] == ("ok" if s == 0 else r[0]) for r, s in zip(results, np.asarray(a.status)[:m]))
+    same = sum((r[0] == "ok") == (s == 0) for r, s in zip(results, statuses[:m]))
     print(f"scipy baseline: {scipy_rate:.2f} points/s on 1 core over {m} points "
           f"({sum(r[0] == 'ok' for r in results)} walk; JAX agrees on walk/no-walk at {same} of {m})")
     for n, rate in rates.items():

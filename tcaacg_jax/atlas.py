@@ -39,18 +39,15 @@ class InProcessExecutor(Executor):
         return future
 
 
-def solve_chunk(qs: np.ndarray, fields: dict, mode: str, n_iter: int, size: int) -> dict:
-    """Attractor search for one chunk (top-level, so that worker processes can run it). The
-    chunk is padded to ``size`` points (copies of its first) so every chunk compiles once."""
+def solve_chunk(qs: np.ndarray, fields: dict, mode: str, n_iter: int) -> dict:
+    """Attractor search for one chunk (top-level, so that worker processes can run it)."""
     import jax.numpy as jnp
 
     from .attractor import attractors_batch
     from .params import Params
 
-    n = len(qs)
-    pad = lambda x: np.concatenate([x, np.repeat(x[:1], size - n, axis=0)])  # noqa: E731
-    out = attractors_batch(jnp.asarray(pad(qs)), Params(mode=mode, **{k: pad(v) for k, v in fields.items()}), n_iter)
-    return {name: np.asarray(getattr(out, name))[:n] for name in OUTPUTS}
+    out = attractors_batch(jnp.asarray(qs), Params(mode=mode, **fields), n_iter)
+    return {name: np.asarray(getattr(out, name)) for name in OUTPUTS}
 
 
 def _neighbours(index, shape):
@@ -117,7 +114,7 @@ def atlas(
             for n, v in zip(names, values):
                 fields[n] = v[[ij[names.index(n)] for ij in chunk]]
             qs = np.stack([starts[ij] for ij in chunk])
-            futures.append((chunk, path, executor.submit(solve_chunk, qs, fields, base.mode, n_iter, chunk_size)))
+            futures.append((chunk, path, executor.submit(solve_chunk, qs, fields, base.mode, n_iter)))
         for chunk, path, future in futures:
             if future is None:
                 out = dict(np.load(path))

@@ -243,24 +243,40 @@ def attractors_batch(
     (n,)); equal to ``jax.vmap(attractor)`` but about twice as fast on an atlas.
 
     Vmapped code runs in lockstep, so the costly walks are only done where they are needed:
-    first Newton for period 1 on the whole batch (one compiled program); where it gives a
-    stable gait that is the attractor. The rest (unstable or no fixed point, falls, period
-    > 1) walk in sub-batches of ``sub_batch`` (padded, so one more compiled program), ordered
-    by Newton's residual so that walkers likely to fall share a sub-batch: once every walker
-    of a sub-batch has failed, the remaining steps are skipped."""
+    first Newton for period 1; where it gives a stable gait, that is the attractor. The rest
+    (unstable or no fixed point, falls, period > 1) walk, ordered by Newton's residual so that
+    walkers likely to fall share a block: once every walker of a block has failed, its walks
+    stop. Both stages run in vmapped blocks of ``sub_batch`` points (the last one padded), so
+    two compiled programs serve every batch size."""
     qs = jnp.asarray(qs, jnp.float64)
-    newton, first = _newton_batch(qs, params, config, tol, newton_iter)
-    result = jax.tree_util.tree_map(np.array, first)
+
+    def blocks(index):
+        # Fixed-size blocks of ``sub_batch`` (the last padded with copies of its first point):
+        # two compiled programs serve every batch size.
+        for start in range(0, len(index), sub_batch):
+            block = index[start : start + sub_batch]
+            padded = np.concatenate([block, np.repeat(block[:1], sub_batch - len(block))])
+            yield block, padded, (lambda x: x[padded])
+
+    def store(result, block, out):
+        for name in Attractor.__dataclass_fields__:
+            getattr(result, name)[block] = np.asarray(getattr(out, name))[: len(block)]
+
+    newton, result = None, None
+    for block, padded, take in blocks(np.arange(len(qs))):
+        n, first = _newton_batch(qs[padded], jax.tree_util.tree_map(take, params), config, tol, newton_iter)
+        if result is None:
+            shape = lambda x: np.zeros((len(qs),) + x.shape[1:], x.dtype)  # noqa: E731
+            newton, result = jax.tree_util.tree_map(shape, n), jax.tree_util.tree_map(shape, first)
+        store(result, block, first)
+        for name in type(n).__dataclass_fields__:
+            getattr(newton, name)[block] = np.asarray(getattr(n, name))[: len(block)]
     rest = np.flatnonzero(result.status != Status.OK)
-    rest = rest[np.argsort(np.asarray(newton.residual)[rest], kind="stable")]
-    for start in range(0, len(rest), sub_batch):
-        index = rest[start : start + sub_batch]
-        padded = np.concatenate([index, np.repeat(index[:1], sub_batch - len(index))])
-        take = lambda x: x[padded]  # noqa: E731
+    rest = rest[np.argsort(newton.residual[rest], kind="stable")]
+    for block, padded, take in blocks(rest):
         out = _leave_batch(
             jax.tree_util.tree_map(take, newton), qs[padded], jax.tree_util.tree_map(take, params),
             n_iter, detect_tol, tol, newton_steps, config,
         )
-        for name in Attractor.__dataclass_fields__:
-            getattr(result, name)[index] = np.asarray(getattr(out, name))[: len(index)]
+        store(result, block, out)
     return jax.tree_util.tree_map(jnp.asarray, result)

@@ -99,3 +99,25 @@ def paper_numbers(ds) -> dict:
         "max_stable_r0_by_trig": dict(zip(trig.round(6).tolist(), max_r0.tolist())),
         "speed_range_p_ssp": (float(speed.min()), float(speed.max())) if speed.size else (np.nan, np.nan),
     }
+
+
+def paper_points(ds) -> dict:
+    """The paper's sample gaits p1, p2, p3 (Fig. 4), found in an atlas over (r0, trig) by its
+    definitions, among stable gaits: p1 the fastest; p2 the fastest at r0 = 0.11 (the nearest
+    r0 of the grid); p3 the largest r0 with post-collision pushoff (the spring does not extend
+    in single support), the fastest such at that r0. Returns ``{name: (r0, trig, speed,
+    mcot)}`` for those the atlas has."""
+    r0, trig = ds["r0"].values, ds["trig"].values
+    stable = stable_mask(ds)
+    speed, mcot = ds["speed"].values, ds["mcot"].values
+    masks = {"p1": stable}
+    masks["p2"] = stable & (np.arange(len(r0)) == np.argmin(np.abs(r0 - 0.11)))[:, None]
+    post = stable & (ds["pushoff_class"].values != PushoffClass.EXT)
+    if post.any():
+        masks["p3"] = post & (r0 == r0[post.any(axis=1)].max())[:, None]
+    out = {}
+    for name, mask in masks.items():
+        if mask.any():
+            i, j = np.unravel_index(np.argmax(np.where(mask, speed, -np.inf)), speed.shape)
+            out[name] = (float(r0[i]), float(trig[j]), float(speed[i, j]), float(mcot[i, j]))
+    return out

@@ -122,3 +122,34 @@ def plot_atlas(ds, samples=(), path=None):
         fig.savefig(path, dpi=150)
         plt.close(fig)
     return fig
+
+
+METRIC_LABELS = {"speed": "horizontal speed V [m/s]", "mcot": "mechanical cost of transport mCoT"}
+
+
+def plot_metric(ds, metric: str, points: dict | None = None, path=None):
+    """Paper Fig. 4: ``metric`` ("speed" or "mcot") of the stable gaits of an atlas over (r0,
+    trig), the region p_ssp (r0 > 0.1, -0.4 < trig < -0.1) outlined in purple, and the sample
+    gaits ``points`` (``{name: (r0, trig, ...)}``) marked. Returns the figure."""
+    if metric not in METRIC_LABELS:
+        raise ValueError(f"metric must be one of {sorted(METRIC_LABELS)}, got {metric!r}")
+    x_name, y_name = ds["status"].dims
+    x, y = ds[x_name].values, ds[y_name].values
+    stable = ((ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)).T
+    value = np.where(stable, ds[metric].values.T, np.nan)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    mesh = ax.pcolormesh(x, y, value, cmap="viridis", shading="nearest")
+    fig.colorbar(mesh, ax=ax, label=METRIC_LABELS[metric])
+    if (x_name, y_name) == ("r0", "trig"):
+        ax.add_patch(plt.Rectangle((0.1, -0.4), x.max() - 0.1, 0.3, fill=False, ec=PUSHOFF_COLOUR, lw=2, label=r"$p_{ssp}$"))
+        ax.legend(fontsize=8, loc="upper left")
+    for name, (px, py, *_) in (points or {}).items():
+        ax.plot(px, py, "o", mfc="white", mec="k", ms=5)
+        ax.annotate(name, (px, py), xytext=(4, 4), textcoords="offset points", fontsize=9)
+    ax.set_xlabel(x_name)
+    ax.set_ylabel(y_name)
+    ax.set_title(f"{metric} of stable gaits ({ds.attrs.get('mode', '')}, k = {ds.attrs.get('k', '')} N/m)", fontsize=10)
+    if path is not None:
+        fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return fig
