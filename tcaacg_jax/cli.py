@@ -163,13 +163,68 @@ def _atlas(args):
 def _plot(args):
     import xarray as xr
 
-    from .figures import fig3_samples
-    from .plotting import plot_atlas
+    from .figures import fig3_samples, paper_points
+    from .plotting import plot_atlas, plot_metric
 
     ds = xr.load_dataset(args.atlas)
-    plot_atlas(ds, samples=() if args.no_insets else fig3_samples(ds), path=args.output)
+    if args.metric is None:
+        plot_atlas(ds, samples=() if args.no_insets else fig3_samples(ds), path=args.output)
+    else:
+        points = paper_points(ds) if ds["status"].dims == ("r0", "trig") else {}
+        plot_metric(ds, args.metric, points, path=args.output)
+        for name, (r0, trig, speed, mcot) in points.items():
+            print(f"{name}: r0 {r0:g} m, trig {trig:g} rad: speed {speed:.4f} m/s, mCoT {mcot:.4f}")
     print(f"figure written to {args.output}")
     return 0
+
+
+def _optimise(args):
+    import numpy as np
+
+    from .gait import find_gait
+    from .optimise import OptimiseSettings, OptStatus, optimise
+
+    vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
+    fields = {field for field, _ in PARAM_FLAGS.values()}
+    if not vary or not set(vary) <= fields:
+        raise ValueError(f"--vary takes Params fields from {sorted(fields)}, got {args.vary!r}")
+    if (args.objective == "speed" and args.min_speed is not None) or (args.objective == "mcot" and args.max_mcot is not None):
+        raise ValueError("--max-mcot goes with --objective speed, --min-speed with --objective mcot")
+    bound = args.max_mcot if args.objective == "speed" else args.min_speed
+    if bound is None:
+        bound = np.inf if args.objective == "speed" else 0.0
+    bounds = {}
+    for item in filter(None, (args.bounds or "").split(",")):
+        name, _, values = item.partition("=")
+        lo, _, hi = values.partition(":")
+        try:
+            bounds[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise ValueError(f"--bounds takes NAME=LO:HI[,NAME=LO:HI...], got {item!r}") from None
+    params = _params(args)
+    if args.q0 is None:
+        gait = find_gait(params)
+        if gait.status != "ok" or gait.period != 1:
+            print(f"no stable period-1 gait at the start to optimise from ({gait.search}); pass --q0", file=sys.stderr)
+            return 1
+        q0 = np.array(gait.fixed_point)
+    else:
+        q0 = np.array([float(x) for x in args.q0.split(",")])
+    result = optimise(params, q0, args.objective, bound, vary, margin=args.margin, bounds=bounds, settings=OptimiseSettings(max_evals=args.max_evals))
+    out = result.as_dicts()[0]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{out['status']} after {out['evaluations']} map-gradient evaluations ({out['steps']} steps)")
+        print("  optimum: " + ", ".join(f"{n} = {v:.6g}" for n, v in out["optimum"].items()))
+        if out["speed"] is not None:
+            q = ", ".join(f"{x:.8f}" for x in out["fixed_point"])
+            print(f"  speed            = {out['speed']:.6f} m/s")
+            print(f"  mCoT             = {out['mcot']:.6f}")
+            print(f"  max |eigenvalue| = {out['max_abs_eig']:.6f}  (required <= {1 - args.margin:g})")
+            print(f"  fixed point [theta_s', theta_n, theta_n'] = [{q}]")
+    failed = {OptStatus.INFEASIBLE, OptStatus.NO_GAIT}
+    return 1 if int(result.status[0]) in failed else 0
 
 
 def build_parser():
@@ -197,7 +252,24 @@ def build_parser():
     plot.add_argument("atlas", help="netCDF file written by tcaacg atlas")
     plot.add_argument("-o", "--output", default="atlas.png", help="figure file (png or pdf)")
     plot.add_argument("--no-insets", action="store_true", help="leave out the force insets of sample gaits (a)-(d)")
+    plot.add_argument("--metric", choices=["speed", "mcot"], default=None, help="plot this metric of the stable gaits (paper Fig. 4) with p1, p2, p3")
     plot.set_defaults(run=_plot)
+
+    opt = sub.add_parser(
+        "optimise",
+        help="gradient-based design: fastest gait under an mCoT cap, or cheapest above a speed (exit 1: infeasible or no gait)",
+    )
+    _add_param_flags(opt)
+    opt.add_argument("--objective", choices=["speed", "mcot"], required=True, help="maximise speed, or minimise mCoT")
+    opt.add_argument("--max-mcot", type=float, default=None, help="mCoT cap for --objective speed (default: none)")
+    opt.add_argument("--min-speed", type=float, default=None, help="least speed [m/s] for --objective mcot (default: none)")
+    opt.add_argument("--vary", default="trig", help="comma-separated fields to optimise, e.g. trig,r0,k (default trig)")
+    opt.add_argument("--margin", type=float, default=0.05, help="stability margin: max |eigenvalue| <= 1 - margin (default 0.05)")
+    opt.add_argument("--bounds", default=None, help="box bounds NAME=LO:HI[,...] (defaults: trig=-0.6:0.3, r0=0:0.16, k=20:500)")
+    opt.add_argument("--q0", default=None, help="start fixed point 'thetadot_s,theta_n,thetadot_n' (default: found as in walk)")
+    opt.add_argument("--max-evals", type=int, default=300, help="budget of map-gradient evaluations (default 300)")
+    opt.add_argument("--json", action="store_true", help="print one JSON object")
+    opt.set_defaults(run=_optimise)
     return parser
 
 

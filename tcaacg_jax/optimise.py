@@ -21,7 +21,9 @@ Method (every piece documented where it is implemented):
       L_rho(u; mu) = f(u) + 1/(2 rho) sum_j [max(0, mu_j + rho g_j(u))^2 - mu_j^2],
 
   minimised over u for fixed multipliers mu >= 0 and weight rho; then
-  ``mu <- max(0, mu + rho g)`` and, unless the violation fell to a quarter, ``rho <- 10 rho``.
+  ``mu <- max(0, mu + rho g)`` and, unless the largest violation max(0, g) fell to a quarter
+  of the last one, ``rho <- rho_growth rho`` (up to ``rho_max``). At a minimiser of L_rho,
+  ``mu_hat = max(0, mu + rho g)`` are the Lagrange multipliers of the KKT conditions.
 - **Steps** by Rprop (``optax.scale_by_rprop``) on the projected gradient of L_rho: each
   coordinate moves by its own step size, grown x1.2 while its gradient keeps its sign and
   halved when it flips. The gradient's magnitude is never used, only its sign, which suits a
@@ -32,11 +34,23 @@ Method (every piece documented where it is implemented):
   (``gait_metrics``) from the last accepted point's q* moved along the tangent
   ``dq*/dtheta`` (a first-order continuation predictor: basins are small). A trial walks
   when Newton converged, every step of the orbit walks, lambda_max < 1 and all derivatives
-  are finite. A trial that does not is backtracked: the step is halved (up to
-  ``max_halvings`` times) from the last good point; an accepted halved step scales the
-  Rprop step sizes down by the same factor.
+  are finite. A trial that does not is backtracked from the last good point: first retried
+  with one of the moving coordinates held at its value, each in turn from the largest move
+  (so that a step can slide along the region's edge when only some coordinates lead out of
+  it), then with the whole step scaled by a trust factor in (0, 1], halved each round; the
+  factor doubles again (up to 1) with each accepted step. When the step it allows is below
+  ``xtol`` the point is at the edge of the walking region (to ``xtol``) and the problem
+  stops there.
 - **Gradients** by the implicit function theorem: ``gait_metrics`` differentiated in forward
   mode (``jax.jacfwd``) with respect to theta, for V, mCoT, lambda_max and q*.
+- **Stopping**, each time L_rho is minimised (stationary to ``xtol``): a KKT point
+  (g <= feas_tol and ``mu_hat_j |g_j| <= feas_tol``) is CONVERGED, or NOT_SMOOTH where
+  ``gait_metrics`` flags the gait as not smooth in theta (its gradient is then one-sided); a
+  violation left at rho = rho_max is INFEASIBLE (no gait the optimiser reaches from its start
+  meets the constraint); otherwise the multipliers are updated and Rprop restarts with step
+  size ``restart_step``. A problem also stops at the edge of the walking region (above) and
+  when its budget (``max_evals``, ``max_outer``) is spent; it is then INFEASIBLE if a
+  constraint is violated.
 
 Batched design. Many problems (start points, constraint values, bounds) run in lockstep:
 each iteration is *one* vmapped, jitted evaluation of ``gait_metrics`` and its derivatives
@@ -46,10 +60,11 @@ one program and make each problem wait for the slowest; the loop here is in Pyth
 problem that has finished or failed is not solved again (its slot in the batch repeats a
 running problem's evaluation, whose result is discarded: a failing orbit can be much slower
 than a walking one). The compiled evaluation depends on the batch size, ``vary``, ``period``,
-``config`` and the Newton settings (about 1-1.5 min to compile on 2 CPU cores): keep these
-fixed across calls to reuse it.
+``config`` and the Newton settings: keep these fixed across calls to reuse it. Measured on 2
+busy CPU cores (vary = trig): 60 s to trace and compile for B = 1 (an unbatched program),
+84 s for B = 3; then 10-50 ms per problem and evaluation.
 
-Outcome per problem (``OptStatus``): the optimum is the last accepted point.
+Outcome per problem: ``OptStatus``; the optimum is the last accepted point.
 """
 
 import dataclasses
@@ -64,7 +79,7 @@ import optax
 
 from .params import Params
 from .poincare import DEFAULT_CONFIG
-from .sensitivity import PARAMETER_FIELDS, GaitMetrics, Smoothness, gait_metrics
+from .sensitivity import PARAMETER_FIELDS, SMOOTHNESS_NAMES, GaitMetrics, gait_metrics
 from .solver import SolverConfig
 from .status import Status
 
@@ -81,9 +96,9 @@ class OptStatus(enum.IntEnum):
     CONVERGED = 0  # L_rho minimised, constraints met (to feas_tol), KKT point, smooth there
     INFEASIBLE = 1  # ended with a constraint violated: no gait reached meets it
     NO_GAIT = 2  # no stable period-P gait at the start (Newton failed or lambda_max >= 1)
-    LEFT_WALKING_REGION = 3  # feasible, but every step, halved max_halvings times, left the region
+    LEFT_WALKING_REGION = 3  # feasible; at the region's edge: steps out of it, halved below xtol, fail
     NOT_SMOOTH = 4  # converged where the gait is not smooth in theta (gait_metrics.smooth False)
-    MAX_EVALS = 5  # feasible, the evaluation budget ran out before convergence
+    MAX_EVALS = 5  # feasible, the budget (max_evals or max_outer) ran out before convergence
 
 
 OPT_STATUS_NAMES = tuple(s.name.lower() for s in OptStatus)
@@ -91,7 +106,7 @@ _RUNNING = -1
 
 
 @dataclasses.dataclass(frozen=True)
-class Settings:
+class OptimiseSettings:
     """Optimiser settings; lengths and step sizes are in the unit box u (see module).
 
     step: Rprop's initial step size (0.02: 0.018 rad of trig in the default bounds).
@@ -104,7 +119,6 @@ class Settings:
         when the violation did not fall to a quarter, and its largest value; a violation left
         when rho = rho_max and L_rho is minimised ends the problem as infeasible.
     max_outer: most multiplier updates.
-    max_halvings: halvings of a step that leaves the walking region before giving up.
     max_evals: evaluations of the gait and its gradient per problem (the start included).
     """
 
@@ -113,11 +127,10 @@ class Settings:
     xtol: float = 1e-4
     restart_step: float = 2e-3
     feas_tol: float = 1e-4
-    rho: float = 10.0
+    rho: float = 1e4
     rho_growth: float = 10.0
     rho_max: float = 1e5
     max_outer: int = 30
-    max_halvings: int = 6
     max_evals: int = 300
 
 
@@ -144,10 +157,14 @@ class Optimum(eqx.Module):
     evaluations: evaluations of the gait and its gradient used (each a Newton solve for q*
         and forward-mode derivatives of the map: "map-gradient evaluations").
     steps: accepted steps.
-    constraints: (B, 2) [g_1, g_2] at the optimum (see module; <= feas_tol is feasible).
-    multipliers: (B, 2) the augmented Lagrangian's mu.
-    kkt: the infinity norm of the projected gradient of the Lagrangian f + mu.g in the unit
-        box, the stationarity residual at the optimum.
+    constraints: (B, 2) [g_1, g_2] at the optimum (see module; <= feas_tol is feasible;
+        inf for NO_GAIT).
+    multipliers: (B, 2) the Lagrange multiplier estimates ``max(0, mu + rho g)``.
+    kkt: the infinity norm of the projected gradient of the Lagrangian f + multipliers.g in
+        the unit box: the stationarity residual at the optimum (inf for NO_GAIT). Small at a
+        smooth optimum; of order curvature x xtol where the optimum is located only to xtol
+        against a steep constraint (lambda_max rises steeply towards the flight boundary),
+        and there the multipliers are estimates from one side.
     vary: the field names (static).
     """
 
@@ -162,23 +179,54 @@ class Optimum(eqx.Module):
     kkt: np.ndarray
     vary: tuple = eqx.field(static=True)
 
+    def as_dicts(self) -> list[dict]:
+        """One plain dict per problem (JSON-ready; inf and NaN become None)."""
+
+        def number(x):
+            return float(x) if np.isfinite(x) else None
+
+        m = self.metrics
+        return [
+            {
+                "status": OPT_STATUS_NAMES[self.status[i]],
+                "evaluations": int(self.evaluations[i]),
+                "steps": int(self.steps[i]),
+                "optimum": {n: float(self.theta[i, j]) for j, n in enumerate(self.vary)},
+                "speed": number(m.speed[i]),
+                "mcot": number(m.mcot[i]),
+                "max_abs_eig": number(m.max_abs_eig[i]),
+                "step_length": number(m.step_length[i]),
+                "step_time": number(m.step_time[i]),
+                "fixed_point": [float(x) for x in m.q[i]],
+                "smoothness": SMOOTHNESS_NAMES[int(m.reason[i])],
+                "constraints": [number(x) for x in self.constraints[i]],
+                "multipliers": [float(x) for x in self.multipliers[i]],
+                "kkt": number(self.kkt[i]),
+            }
+            for i in range(len(self.status))
+        ]
+
 
 def _with_values(params, names, theta):
     """``params`` with the fields ``names`` set to ``theta[..., i]`` (no range check)."""
     return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(theta[..., i] for i in range(len(names))))
 
 
+def _evaluate_one(theta, q_guess, params, names, period, config, tol, max_iter):
+    def f(theta):
+        m = gait_metrics(_with_values(params, names, theta), q_guess, period, config, tol, max_iter)
+        return (m.speed, m.mcot, m.max_abs_eig, m.q), m
+
+    (d_speed, d_mcot, d_eig, d_q), m = jax.jacfwd(f, has_aux=True)(theta)
+    return Evaluation(m, d_speed, d_mcot, d_eig, d_q)
+
+
+_evaluate_unbatched = eqx.filter_jit(_evaluate_one)
+
+
 @eqx.filter_jit
-def _evaluate(theta, q_guess, params, names, period, config, tol, max_iter):
-    def one(theta, q_guess, params):
-        def f(theta):
-            m = gait_metrics(_with_values(params, names, theta), q_guess, period, config, tol, max_iter)
-            return (m.speed, m.mcot, m.max_abs_eig, m.q), m
-
-        (d_speed, d_mcot, d_eig, d_q), m = jax.jacfwd(f, has_aux=True)(theta)
-        return Evaluation(m, d_speed, d_mcot, d_eig, d_q)
-
-    return jax.vmap(one)(theta, q_guess, params)
+def _evaluate_batch(theta, q_guess, params, *static):
+    return jax.vmap(lambda t, q, p: _evaluate_one(t, q, p, *static))(theta, q_guess, params)
 
 
 def evaluate(
@@ -201,9 +249,15 @@ def evaluate(
         vary, period, config, tol, max_iter: static (one compilation per setting and B).
 
     One jitted program: ``jax.vmap`` over the batch of ``jax.jacfwd`` of ``gait_metrics``
-    (the implicit function theorem, ``sensitivity``). The result is numpy."""
+    (the implicit function theorem, ``sensitivity``); for B = 1 the unbatched program, which
+    compiles about a third faster. The result is numpy."""
     _check_vary(vary)
-    ev = _evaluate(jnp.asarray(theta, jnp.float64), jnp.asarray(q_guess, jnp.float64), params, tuple(vary), period, config, tol, max_iter)
+    theta, q_guess = jnp.asarray(theta, jnp.float64), jnp.asarray(q_guess, jnp.float64)
+    static = (tuple(vary), period, config, tol, max_iter)
+    if params.shape == (1,):
+        ev = jax.tree_util.tree_map(lambda x: x[None], _evaluate_unbatched(theta[0], q_guess[0], params[0], *static))
+    else:
+        ev = _evaluate_batch(theta, q_guess, params, *static)
     return jax.tree_util.tree_map(np.asarray, ev)
 
 
@@ -218,9 +272,8 @@ def walks(ev: Evaluation) -> np.ndarray:
     of the orbit walks, the gait is stable (lambda_max < 1), and the values and derivatives
     the optimiser uses are finite."""
     m = ev.metrics
-    numbers = [m.speed, m.mcot, m.max_abs_eig, ev.d_speed, ev.d_mcot, ev.d_max_abs_eig, ev.d_q.reshape(len(m.speed), -1)]
-    finite = np.all(np.concatenate([np.reshape(x, (len(m.speed), -1)) for x in numbers], axis=1) < np.inf, axis=1)
-    finite &= ~np.any(np.isnan(np.concatenate([np.reshape(x, (len(m.speed), -1)) for x in numbers], axis=1)), axis=1)
+    numbers = (m.speed, m.mcot, m.max_abs_eig, m.q, ev.d_speed, ev.d_mcot, ev.d_max_abs_eig, ev.d_q)
+    finite = np.all(np.isfinite(np.concatenate([np.reshape(x, (len(m.speed), -1)) for x in numbers], axis=1)), axis=1)
     return m.converged & (m.status == Status.OK) & (m.max_abs_eig < 1) & finite
 
 
@@ -231,21 +284,21 @@ def _to_unit(theta, lo, hi):
 
 
 def _problem(ev, objective, bound, margin, refs):
-    """Objective and constraints (dimensionless, see module) and their theta-gradients:
-    ``f (B,), g (B, 2), df (B, n), dg (B, 2, n)``. A bound of inf (speed) or 0 (mcot) means
+    """The constraints (dimensionless, see module) and the theta-gradients of objective and
+    constraints: ``g (B, 2), df (B, n), dg (B, 2, n)``. A bound of inf (speed) or 0 (mcot) means
     no g_1 (it is then -1 with zero gradient)."""
     m = ev.metrics
     has = np.isfinite(bound) & (bound > 0)
     b = np.where(has, bound, 1.0)[:, None]
     if objective == "speed":
-        f, df = -m.speed / refs, -ev.d_speed / refs[:, None]
+        df = -ev.d_speed / refs[:, None]
         g1, dg1 = m.mcot / b[:, 0] - 1, ev.d_mcot / b
     else:
-        f, df = m.mcot / refs, ev.d_mcot / refs[:, None]
+        df = ev.d_mcot / refs[:, None]
         g1, dg1 = 1 - m.speed / b[:, 0], -ev.d_speed / b
     g1, dg1 = np.where(has, g1, -1.0), np.where(has[:, None], dg1, 0.0)
     g = np.stack([g1, m.max_abs_eig - (1 - margin)], axis=1)
-    return f, g, df, np.stack([dg1, ev.d_max_abs_eig], axis=1)
+    return g, df, np.stack([dg1, ev.d_max_abs_eig], axis=1)
 
 
 def _lagrangian(df, dg, g, mu, rho, span):
@@ -280,7 +333,7 @@ def optimise(
     config: SolverConfig = DEFAULT_CONFIG,
     tol: float = 1e-9,
     max_iter: int = 30,
-    settings: Settings = Settings(),
+    settings: OptimiseSettings = OptimiseSettings(),
 ) -> Optimum:
     """Maximise speed subject to mCoT <= bound, or minimise mCoT subject to V >= bound, with
     lambda_max <= 1 - margin, over the fields ``vary`` within ``bounds``, for a batch of
@@ -299,7 +352,7 @@ def optimise(
         bounds: ``{field: (lo, hi)}`` [units of the field], each scalar or (B,); default
             ``DEFAULT_BOUNDS``. lo == hi fixes the field for that problem.
         period, config, tol, max_iter: the gait (``gait_metrics``); static.
-        settings: ``Settings``.
+        settings: ``OptimiseSettings``.
 
     Returns:
         ``Optimum``, one entry per problem. A start without a stable gait ends as NO_GAIT
@@ -348,12 +401,13 @@ def optimise(
     state = jax.tree_util.tree_map(np.asarray, rprop.init(u))
     mu = np.zeros((size, 2))
     rho = np.full(size, s.rho)
-    violation = np.full(size, np.inf)
+    violation = np.max(np.maximum(_problem(ev, objective, bound, margin, refs)[0], 0.0), axis=1)
     outer = np.zeros(size, np.int64)
+    trust = np.ones(size)
 
     while np.any(status == _RUNNING):
         running = status == _RUNNING
-        f, g, df, dg = _problem(ev, objective, bound, margin, refs)
+        g, df, dg = _problem(ev, objective, bound, margin, refs)
         # L_rho minimised: test for a KKT point, else update the multipliers (no evaluation
         # needed), possibly several times.
         while True:
@@ -379,42 +433,45 @@ def optimise(
             running = status == _RUNNING
         if not np.any(running):
             break
-        # One Rprop step per running problem. On a sign flip Rprop returns a zero step (and
-        # forgets the flip): take the step it proposes next from the same gradient.
-        step, new_state = jax.tree_util.tree_map(np.asarray, rprop.update(pg, state))
-        idle = np.all(step == 0, axis=1) & np.any(pg != 0, axis=1)
-        again, again_state = jax.tree_util.tree_map(np.asarray, rprop.update(pg, new_state))
-        step, new_state = _select(idle, (again, again_state), (step, new_state))
-        scale = np.ones(size)
-        # Backtracking: halve the step until the trial walks (or give up).
+        step, new_state = _rprop_step(rprop, pg, state)
+        # Backtracking (module docstring): a trial that leaves the walking region is retried
+        # from the last good point with one moving coordinate held, in turn from the largest
+        # move; then the trust factor is halved. ``hold`` counts the coordinates tried.
+        moving = np.sum(step != 0, axis=1)
+        order = np.argsort(-np.abs(step), axis=1)
+        hold = np.zeros(size, np.int64)
         pending = running.copy()
         while np.any(pending):
-            u_trial = np.clip(u - scale[:, None] * step, 0.0, 1.0)
+            keep = np.ones_like(step, dtype=bool)
+            held = hold > 0
+            keep[np.flatnonzero(held), order[held, hold[held] - 1]] = False
+            u_trial = np.clip(u - trust[:, None] * step * keep, 0.0, 1.0)
             theta_trial = lo + span * u_trial
-            guess = q_of(ev) + np.einsum("bin,bn->bi", ev.d_q, theta_trial - theta)
-            first = np.argmax(pending)
-            # Finished problems repeat the first pending one's inputs (their result is dropped).
-            index = np.where(pending, np.arange(size), first)
+            # Newton's start: the current q* moved along its tangent dq*/dtheta.
+            guess = ev.metrics.q + np.einsum("bin,bn->bi", ev.d_q, theta_trial - theta)
+            # Problems not pending repeat a pending one's inputs; their results are dropped.
+            index = np.where(pending, np.arange(size), np.argmax(pending))
             trial = run(theta_trial[index], guess[index])
-            trial = jax.tree_util.tree_map(lambda x: x[np.argsort(index, kind="stable")] if False else x, trial)
             evaluations = evaluations + pending
-            ok = pending & walks(trial) & (index == np.arange(size))
-            # Accept: the trial becomes the current point.
+            ok = pending & walks(trial)
             ev = _select(ok, trial, ev)
             theta, u = np.where(ok[:, None], theta_trial, theta), np.where(ok[:, None], u_trial, u)
-            scaled = new_state._replace(step_sizes=new_state.step_sizes * scale[:, None])
-            state = _select(ok, scaled, state)
+            # Rprop's state moves on for the coordinates that moved.
+            moved = ok[:, None] & keep
+            state = jax.tree_util.tree_map(lambda a, b: np.where(moved, a, b), new_state, state)
             steps = steps + ok
-            pending &= ~ok
-            scale = np.where(pending, 0.5 * scale, scale)
-            gave_up = pending & (scale < 0.5**s.max_halvings)
-            g_now = _problem(ev, objective, bound, margin, refs)[1]
-            status = np.where(gave_up, _final(g_now, s, OptStatus.LEFT_WALKING_REGION), status)
+            failed = pending & ~ok
+            hold = np.where(failed & (moving >= 2) & (hold < moving), hold + 1, 0)
+            trust = np.where(ok, np.minimum(1.0, 2 * trust), np.where(failed & (hold == 0), 0.5 * trust, trust))
+            pending = failed
+            g_now = _problem(ev, objective, bound, margin, refs)[0]
+            edge = pending & np.all(np.abs(u - np.clip(u - trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
+            status = np.where(edge, _final(g_now, s, OptStatus.LEFT_WALKING_REGION), status)
             spent = (status == _RUNNING) & (evaluations >= s.max_evals)
             status = np.where(spent, _final(g_now, s, OptStatus.MAX_EVALS), status)
             pending &= status == _RUNNING
-    f, g, df, dg = _problem(ev, objective, bound, margin, refs)
-    grad, mu_hat = _lagrangian(df, dg, g, mu, np.zeros(size), span)
+    g, df, dg = _problem(ev, objective, bound, margin, refs)
+    grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
     kkt = np.max(np.abs(_project(u, grad, span)), axis=1)
     walked = status != OptStatus.NO_GAIT
     return Optimum(
@@ -424,8 +481,48 @@ def optimise(
         status=status.astype(np.int32),
         evaluations=evaluations,
         steps=steps,
-        constraints=np.where(walked[:, None], g, np.nan),
-        multipliers=mu,
-        kkt=np.where(walked, kkt, np.nan),
+        constraints=np.where(walked[:, None], g, np.inf),
+        multipliers=np.where(walked[:, None], mu_hat, 0.0),
+        kkt=np.where(walked, kkt, np.inf),
         vary=vary,
     )
+
+
+def _rprop_step(rprop, pg, state):
+    """The Rprop (iRprop-) step for the projected gradient ``pg``, (B, n), and the new state.
+
+    The step is ``step_size * sign(pg)``, zero for a coordinate whose gradient just flipped
+    sign (its step size halved). It is read from the new state's ``prev_updates``: optax
+    0.2.9's ``scale_by_rprop`` returns the *previous* step as its update (optax pull request
+    1725), while its state holds the current one. Where every coordinate flipped, the step
+    Rprop takes next from the same gradient is used instead of a zero step."""
+    state = jax.tree_util.tree_map(np.asarray, rprop.update(pg, state)[1])
+    idle = np.all(state.prev_updates == 0, axis=1) & np.any(pg != 0, axis=1)
+    again = jax.tree_util.tree_map(np.asarray, rprop.update(pg, state)[1])
+    state = _select(idle, again, state)
+    return state.prev_updates, state
+
+
+def _final(g, s: OptimiseSettings, otherwise):
+    """The status of a problem that stops without converging: INFEASIBLE where a constraint
+    is violated, else ``otherwise``."""
+    return np.where(np.max(g, axis=1) > s.feas_tol, OptStatus.INFEASIBLE, otherwise)
+
+
+def _is_smooth(ev, mu_hat):
+    """The gait is smooth in theta (``GaitMetrics.smooth``), and so is lambda_max where its
+    constraint is active (``eig_smooth``)."""
+    m = ev.metrics
+    return m.smooth & (m.eig_smooth | (mu_hat[:, 1] == 0))
+
+
+def _check_bounds(start, vary, lo, hi, theta):
+    """Raise ValueError for bounds outside a field's valid range, lo > hi, or a start outside
+    its bounds."""
+    start.replace(**{n: lo[:, i] for i, n in enumerate(vary)})
+    start.replace(**{n: hi[:, i] for i, n in enumerate(vary)})
+    for i, n in enumerate(vary):
+        if np.any(lo[:, i] > hi[:, i]):
+            raise ValueError(f"bounds of {n}: lo > hi ({lo[:, i]} > {hi[:, i]})")
+        if np.any((theta[:, i] < lo[:, i]) | (theta[:, i] > hi[:, i])):
+            raise ValueError(f"start {n} = {theta[:, i]} outside its bounds [{lo[:, i]}, {hi[:, i]}]")
