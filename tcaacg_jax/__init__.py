@@ -8,6 +8,7 @@ from .attractor import Attractor, attractor, attractors_batch  # noqa: E402
 from .energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
 from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
 from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
+from .optimise import OPT_STATUS_NAMES, Evaluation, OptimiseSettings, Optimum, OptStatus, evaluate, optimise  # noqa: E402
 from .params import MODES, Params  # noqa: E402
 from .poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
 from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
@@ -19,24 +20,30 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Attractor",
+    "Evaluation",
     "FixedPoint",
-    "GaitMetrics",
     "Gait",
+    "GaitMetrics",
     "MODES",
-    "PUSHOFF_CLASS_NAMES",
-    "SMOOTHNESS_NAMES",
-    "STATUS_NAMES",
+    "OPT_STATUS_NAMES",
+    "OptimiseSettings",
+    "Optimum",
+    "OptStatus",
     "Params",
+    "PUSHOFF_CLASS_NAMES",
     "PushoffClass",
     "Smoothness",
+    "SMOOTHNESS_NAMES",
     "SolverConfig",
     "Status",
+    "STATUS_NAMES",
     "StepInfo",
     "Stride",
     "attractor",
     "attractors_batch",
     "check_state",
     "double_support_energy",
+    "evaluate",
     "find_gait",
     "fixed_point",
     "gait_fixed_point",
@@ -45,6 +52,7 @@ __all__ = [
     "hip_energy",
     "impulsive_pushoff",
     "map_batch",
+    "optimise",
     "poincare_map",
     "post_collision_spring_rate",
     "return_map",

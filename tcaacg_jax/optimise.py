@@ -39,18 +39,19 @@ Method (every piece documented where it is implemented):
   (so that a step can slide along the region's edge when only some coordinates lead out of
   it), then with the whole step scaled by a trust factor in (0, 1], halved each round; the
   factor doubles again (up to 1) with each accepted step. When the step it allows is below
-  ``xtol`` the point is at the edge of the walking region (to ``xtol``) and the problem
-  stops there.
+  ``xtol`` the point is at the edge of the walking region (to ``xtol``): L_rho is then
+  minimised within the region, and the outer iteration goes on as below (trust reset to 1).
 - **Gradients** by the implicit function theorem: ``gait_metrics`` differentiated in forward
   mode (``jax.jacfwd``) with respect to theta, for V, mCoT, lambda_max and q*.
-- **Stopping**, each time L_rho is minimised (stationary to ``xtol``): a KKT point
-  (g <= feas_tol and ``mu_hat_j |g_j| <= feas_tol``) is CONVERGED, or NOT_SMOOTH where
-  ``gait_metrics`` flags the gait as not smooth in theta (its gradient is then one-sided); a
-  violation left at rho = rho_max is INFEASIBLE (no gait the optimiser reaches from its start
-  meets the constraint); otherwise the multipliers are updated and Rprop restarts with step
-  size ``restart_step``. A problem also stops at the edge of the walking region (above) and
-  when its budget (``max_evals``, ``max_outer``) is spent; it is then INFEASIBLE if a
-  constraint is violated.
+- **Stopping**, each time L_rho is minimised (stationary to ``xtol``, or at the region's
+  edge): a KKT point (g <= feas_tol and ``mu_hat_j |g_j| <= feas_tol``) is CONVERGED, or
+  NOT_SMOOTH where ``gait_metrics`` flags the gait as not smooth in theta (its gradient is
+  then one-sided), or LEFT_WALKING_REGION at the edge (the optimum within the region lies on
+  its boundary, where the gait fails or turns unstable); a violation left at rho = rho_max
+  is INFEASIBLE (no gait the optimiser reaches from its start meets the constraint);
+  otherwise the multipliers are updated and Rprop restarts with step size
+  ``restart_step``. A problem also stops when its budget (``max_evals``, ``max_outer``) is
+  spent; it is then INFEASIBLE if a constraint is violated.
 
 Batched design. Many problems (start points, constraint values, bounds) run in lockstep:
 each iteration is *one* vmapped, jitted evaluation of ``gait_metrics`` and its derivatives
@@ -96,7 +97,7 @@ class OptStatus(enum.IntEnum):
     CONVERGED = 0  # L_rho minimised, constraints met (to feas_tol), KKT point, smooth there
     INFEASIBLE = 1  # ended with a constraint violated: no gait reached meets it
     NO_GAIT = 2  # no stable period-P gait at the start (Newton failed or lambda_max >= 1)
-    LEFT_WALKING_REGION = 3  # feasible; at the region's edge: steps out of it, halved below xtol, fail
+    LEFT_WALKING_REGION = 3  # a KKT point of L_rho within the region, on its edge: steps out fail
     NOT_SMOOTH = 4  # converged where the gait is not smooth in theta (gait_metrics.smooth False)
     MAX_EVALS = 5  # feasible, the budget (max_evals or max_outer) ran out before convergence
 
@@ -114,10 +115,14 @@ class OptimiseSettings:
     xtol: L_rho is minimised when every step size is below it (1e-4: 9e-5 rad of trig).
     restart_step: step size after a multiplier update.
     feas_tol: largest constraint value accepted as feasible (relative for g_1: mCoT within
-        1e-4 c of c; absolute for g_2).
+        1e-3 c of c; absolute for g_2). Not much below what xtol resolves: against the flight
+        boundary an xtol of r0 changes mCoT by ~2e-4 of itself.
     rho, rho_growth, rho_max: the augmented Lagrangian's initial weight, its growth factor
         when the violation did not fall to a quarter, and its largest value; a violation left
-        when rho = rho_max and L_rho is minimised ends the problem as infeasible.
+        when rho = rho_max and L_rho is minimised ends the problem as infeasible. Keep rho
+        moderate: a stiff penalty makes a narrow valley along an active constraint, where
+        sign-based steps stall (over (trig, r0, k) with V >= 1 m/s from p2, rho = 1e4 stopped
+        at mCoT 0.0656, rho = 10 reached 0.0511).
     max_outer: most multiplier updates.
     max_evals: evaluations of the gait and its gradient per problem (the start included).
     """
@@ -126,8 +131,8 @@ class OptimiseSettings:
     max_step: float = 0.05
     xtol: float = 1e-4
     restart_step: float = 2e-3
-    feas_tol: float = 1e-4
-    rho: float = 1e4
+    feas_tol: float = 1e-3
+    rho: float = 10.0
     rho_growth: float = 10.0
     rho_max: float = 1e5
     max_outer: int = 30
@@ -404,6 +409,7 @@ def optimise(
     violation = np.max(np.maximum(_problem(ev, objective, bound, margin, refs)[0], 0.0), axis=1)
     outer = np.zeros(size, np.int64)
     trust = np.ones(size)
+    edge = np.zeros(size, bool)
 
     while np.any(status == _RUNNING):
         running = status == _RUNNING
@@ -413,13 +419,14 @@ def optimise(
         while True:
             grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
             pg = _project(u, grad, span)
-            inner_done = running & np.all((state.step_sizes < s.xtol) | (pg == 0), axis=1)
+            inner_done = running & (edge | np.all((state.step_sizes < s.xtol) | (pg == 0), axis=1))
             if not np.any(inner_done):
                 break
             feasible = np.max(g, axis=1) <= s.feas_tol
             complementary = np.all(mu_hat * np.abs(g) <= s.feas_tol, axis=1)
             kkt_point = inner_done & feasible & complementary
-            status = np.where(kkt_point, np.where(_is_smooth(ev, mu_hat), OptStatus.CONVERGED, OptStatus.NOT_SMOOTH), status)
+            interior = np.where(_is_smooth(ev, mu_hat), OptStatus.CONVERGED, OptStatus.NOT_SMOOTH)
+            status = np.where(kkt_point, np.where(edge, OptStatus.LEFT_WALKING_REGION, interior), status)
             status = np.where(inner_done & ~kkt_point & ~feasible & (rho >= s.rho_max), OptStatus.INFEASIBLE, status)
             status = np.where(inner_done & (outer >= s.max_outer), _final(g, s, OptStatus.MAX_EVALS), status)
             update = inner_done & (status == _RUNNING)
@@ -430,6 +437,8 @@ def optimise(
             outer = outer + update
             restart = optax.ScaleByRpropState(np.full_like(u, s.restart_step), np.zeros_like(u))
             state = _select(update, restart, state)
+            trust = np.where(update, 1.0, trust)
+            edge &= ~update
             running = status == _RUNNING
         if not np.any(running):
             break
@@ -464,12 +473,11 @@ def optimise(
             hold = np.where(failed & (moving >= 2) & (hold < moving), hold + 1, 0)
             trust = np.where(ok, np.minimum(1.0, 2 * trust), np.where(failed & (hold == 0), 0.5 * trust, trust))
             pending = failed
-            g_now = _problem(ev, objective, bound, margin, refs)[0]
-            edge = pending & np.all(np.abs(u - np.clip(u - trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
-            status = np.where(edge, _final(g_now, s, OptStatus.LEFT_WALKING_REGION), status)
+            # At the edge: L_rho is minimised within the walking region (see "Stopping").
+            edge |= pending & np.all(np.abs(u - np.clip(u - trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
             spent = (status == _RUNNING) & (evaluations >= s.max_evals)
-            status = np.where(spent, _final(g_now, s, OptStatus.MAX_EVALS), status)
-            pending &= status == _RUNNING
+            status = np.where(spent, _final(_problem(ev, objective, bound, margin, refs)[0], s, OptStatus.MAX_EVALS), status)
+            pending &= (status == _RUNNING) & ~edge
     g, df, dg = _problem(ev, objective, bound, margin, refs)
     grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
     kkt = np.max(np.abs(_project(u, grad, span)), axis=1)
