@@ -4,11 +4,15 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from .atlas import sweep, to_dataset  # noqa: E402
 from .attractor import Attractor, attractor, attractors_batch  # noqa: E402
+from .basins import Basin, atlas_basins, basin_lengths, basin_slice, basins_batch  # noqa: E402
 from .energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
 from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
 from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
 from .optimise import OPT_STATUS_NAMES, Evaluation, OptimiseSettings, Optimum, OptStatus, evaluate, optimise  # noqa: E402
+from .paper_figures import make_figures  # noqa: E402
+from .pareto import compare_fronts, pareto_front, stable_gaits  # noqa: E402
 from .params import MODES, Params  # noqa: E402
 from .poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
 from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
@@ -20,6 +24,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Attractor",
+    "Basin",
     "Evaluation",
     "FixedPoint",
     "Gait",
@@ -39,9 +44,14 @@ __all__ = [
     "STATUS_NAMES",
     "StepInfo",
     "Stride",
+    "atlas_basins",
     "attractor",
     "attractors_batch",
+    "basin_lengths",
+    "basin_slice",
+    "basins_batch",
     "check_state",
+    "compare_fronts",
     "double_support_energy",
     "evaluate",
     "find_gait",
@@ -51,13 +61,18 @@ __all__ = [
     "heel_strike",
     "hip_energy",
     "impulsive_pushoff",
+    "make_figures",
     "map_batch",
     "optimise",
+    "pareto_front",
     "poincare_map",
     "post_collision_spring_rate",
     "return_map",
     "simulate",
     "single_support_energy",
+    "stable_gaits",
     "status_name",
     "stride",
+    "sweep",
+    "to_dataset",
 ]

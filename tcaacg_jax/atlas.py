@@ -27,7 +27,10 @@ from .status import Status
 
 FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
-OUTPUTS = ("status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "pushoff_class")
+OUTPUTS = (
+    "status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "impact_loss",
+    "energy_in", "pushoff_class",
+)
 
 
 class InProcessExecutor(Executor):
@@ -51,12 +54,11 @@ def solve_chunk(qs: np.ndarray, fields: dict, mode: str, n_iter: int) -> dict:
 
 
 def _neighbours(index, shape):
-    i, j = index
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            a, b = i + di, j + dj
-            if (di or dj) and 0 <= a < shape[0] and 0 <= b < shape[1]:
-                yield a, b
+    """The grid points next to ``index`` (diagonals included), in 1-D or 2-D."""
+    for step in np.ndindex(*(3,) * len(shape)):
+        nb = tuple(i + d - 1 for i, d in zip(index, step))
+        if nb != tuple(index) and all(0 <= a < n for a, n in zip(nb, shape)):
+            yield nb
 
 
 def atlas(
@@ -70,16 +72,16 @@ def atlas(
     store=None,
     progress=None,
 ):
-    """Attractors over the 2-D grid ``axes`` (``{field: values, field2: values2}``) of the
-    walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices ``(i, j)`` to start
-    states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
+    """Attractors over the 1-D or 2-D grid ``axes`` (``{field: values[, field2: values2]}``)
+    of the walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices (``(i,)`` or
+    ``(i, j)``) to start states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
     ``attempts``. ``workers``: how many chunks the executor runs at once. ``progress``: ``True`` for a tqdm progress bar (points with a result), or a
     callable ``progress(done, total)`` called after every chunk."""
     names = list(axes)
-    if len(names) != 2:
-        raise ValueError(f"atlas sweeps exactly two parameters, got {names}")
+    if len(names) not in (1, 2):
+        raise ValueError(f"atlas sweeps one or two parameters, got {names}")
     values = [np.asarray(axes[n], np.float64) for n in names]
-    shape = (len(values[0]), len(values[1]))
+    shape = tuple(len(v) for v in values)
     executor = executor or InProcessExecutor()
     store = None if store is None else Path(store)
     key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers)
@@ -91,7 +93,7 @@ def atlas(
     result["period"] = np.zeros(shape, np.int64)
     result["pushoff_class"] = np.zeros(shape, np.int64)
     attempts = np.zeros(shape, np.int64)
-    total = shape[0] * shape[1]
+    total = int(np.prod(shape))
     bar = None
     if progress is True:
         from tqdm.auto import tqdm
@@ -183,7 +185,8 @@ def to_dataset(result: dict, base, axes: dict):
     coords["component"] = ["theta_s_dot", "theta_n", "theta_n_dot"]
     data = {
         name: (dims, result[name])
-        for name in ("status", "period", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "pushoff_class", "attempts")
+        for name in OUTPUTS + ("attempts",)
+        if name != "q"
     }
     data["fixed_point"] = (dims + ("component",), result["q"])
     attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
@@ -194,3 +197,52 @@ def to_dataset(result: dict, base, axes: dict):
         pushoff_class_names=",".join(PUSHOFF_CLASS_NAMES),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers: int = 1, store=None,
+          n_iter: int = 120, chunk_size: int = 128, progress=True, log=None):
+    """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
+    run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
+
+    ``scalars``: the walker's other fields (defaults otherwise). The seed is the gait
+    ``find_gait`` finds at the grid point nearest the centre, trying the three points nearest
+    it, then points a quarter, a half and three quarters of the way out (basins are small, so
+    the coarse search misses some walking points). ``workers > 1`` runs
+    chunks in that many spawned processes. ``log``: a callable for one-line messages."""
+    from .gait import find_gait
+    from .params import Params
+
+    scalars = dict(scalars or {})
+    names = list(axes)
+    axes = {n: np.atleast_1d(np.asarray(axes[n], np.float64)) for n in names}
+    if len(names) not in (1, 2):
+        raise ValueError(f"an atlas sweeps one or two parameters, got {names}")
+    # Check every grid value once, as a batch, before any work.
+    grid = np.meshgrid(*axes.values(), indexing="ij")
+    Params(mode=mode, **scalars, **{n: g.ravel() for n, g in zip(names, grid)})
+    shape = tuple(len(axes[n]) for n in names)
+    cells = sorted(np.ndindex(shape), key=lambda ij: sum((i - (n - 1) / 2) ** 2 for i, n in zip(ij, shape)))
+    quarter = max(1, len(cells) // 4)
+    for seed in cells[:3] + cells[quarter::quarter]:
+        base = Params(mode=mode, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)})
+        if log is not None:
+            log("seed: searching a gait at " + ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, seed)))
+        gait = find_gait(base)
+        if gait.status == "ok":
+            break
+    else:
+        raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
+
+    executor = None
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=n_iter, chunk_size=chunk_size, workers=workers,
+                       executor=executor, store=store, progress=progress)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    return to_dataset(result, base, axes)

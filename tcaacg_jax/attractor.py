@@ -35,7 +35,8 @@ class Attractor(eqx.Module):
         settles to no period in (1, 2, 4, 8), or the orbit did not refine); period: P, 0 if none;
     q: the orbit point with the smallest theta_s' [theta_s', theta_n, theta_n'];
     eigenvalues, max_abs_eig: of DG^P at the orbit; residual: ``|G^P(q) - q|``;
-    speed, mcot, step_length, step_time: averages over the P steps of the orbit;
+    speed, mcot, step_length, step_time, impact_loss, energy_in: averages over the P steps of
+        the orbit (``StepInfo``'s units);
     pushoff_class: the class of the step from ``q``.
     """
 
@@ -49,7 +50,37 @@ class Attractor(eqx.Module):
     mcot: jax.Array
     step_length: jax.Array
     step_time: jax.Array
+    impact_loss: jax.Array
+    energy_in: jax.Array
     pushoff_class: jax.Array
+
+
+MEASURES = ("speed", "mcot", "step_length", "step_time", "impact_loss", "energy_in")  # averaged over the orbit
+
+
+def _orbit_attractor(ok, status, period, q, eigenvalues, residual, infos, first) -> Attractor:
+    """The Attractor of an orbit (or its failure, where ``ok`` is False: measures zeroed).
+
+    infos: ``StepInfo`` stacked over the orbit's steps (rows, the first ``period`` used);
+    first: the row of the reported orbit point ``q``."""
+    in_orbit = jnp.arange(infos.speed.shape[0]) < jnp.maximum(period, 1)
+
+    def keep(x):
+        return jnp.where(ok, x, jnp.zeros_like(x))
+
+    def mean(x):
+        return keep(jnp.sum(jnp.where(in_orbit, x, 0.0)) / jnp.maximum(period, 1))
+
+    return Attractor(
+        status=status.astype(jnp.int32),
+        period=jnp.where(ok, period, 0).astype(jnp.int32),
+        q=q,
+        eigenvalues=keep(eigenvalues),
+        max_abs_eig=jnp.where(ok, jnp.max(jnp.abs(eigenvalues)), jnp.inf),
+        residual=residual,
+        pushoff_class=keep(infos.pushoff_class[first]),
+        **{name: mean(getattr(infos, name)) for name in MEASURES},
+    )
 
 
 def _walk(q, params, n_steps, config, keep: int):
@@ -123,23 +154,9 @@ def _stable_period_one(newton, params, config) -> Attractor:
     status APERIODIC: then the walks of ``attractor`` must decide."""
     _, info, _ = _step(newton.q, params, config)
     ok = newton.converged & (newton.max_abs_eig < 1) & (info.status == Status.OK)
-
-    def keep(x):
-        return jnp.where(ok, x, jnp.zeros_like(x))
-
-    return Attractor(
-        status=jnp.where(ok, Status.OK, Status.APERIODIC).astype(jnp.int32),
-        period=jnp.where(ok, 1, 0).astype(jnp.int32),
-        q=newton.q,
-        eigenvalues=keep(newton.eigenvalues),
-        max_abs_eig=jnp.where(ok, newton.max_abs_eig, jnp.inf),
-        residual=newton.residual,
-        speed=keep(info.speed),
-        mcot=keep(info.mcot),
-        step_length=keep(info.step_length),
-        step_time=keep(info.step_time),
-        pushoff_class=keep(info.pushoff_class),
-    )
+    status = jnp.where(ok, Status.OK, Status.APERIODIC)
+    infos = jax.tree_util.tree_map(lambda x: x[None], info)
+    return _orbit_attractor(ok, status, jnp.asarray(1), newton.q, newton.eigenvalues, newton.residual, infos, 0)
 
 
 def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
@@ -188,30 +205,10 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
     # Report the orbit point with the smallest theta_s' and per-step averages over the P steps.
     in_orbit = jnp.arange(MAX_PERIOD) < safe_period
     first = jnp.argmin(jnp.where(in_orbit, orbit[:, 0], jnp.inf))
-
-    def mean(x):
-        return jnp.sum(jnp.where(in_orbit, x, 0.0)) / safe_period
-
-    eigenvalues = jnp.linalg.eigvals(product)
     ok = (period > 0) & (res_norm <= tol)
-    final_status = jnp.where(~walked, walk_status, jnp.where(ok, Status.OK, Status.APERIODIC))
-
-    def keep(x):
-        return jnp.where(ok, x, jnp.zeros_like(x))
-
-    return Attractor(
-        status=final_status.astype(jnp.int32),
-        period=jnp.where(ok, period, 0).astype(jnp.int32),
-        q=jnp.where(ok, orbit[first], jnp.where(jnp.isfinite(tail[-1]), tail[-1], 0.0)),
-        eigenvalues=keep(eigenvalues),
-        max_abs_eig=jnp.where(ok, jnp.max(jnp.abs(eigenvalues)), jnp.inf),
-        residual=res_norm,
-        speed=keep(mean(step_infos.speed)),
-        mcot=keep(mean(step_infos.mcot)),
-        step_length=keep(mean(step_infos.step_length)),
-        step_time=keep(mean(step_infos.step_time)),
-        pushoff_class=keep(step_infos.pushoff_class[first]),
-    )
+    status = jnp.where(~walked, walk_status, jnp.where(ok, Status.OK, Status.APERIODIC))
+    q = jnp.where(ok, orbit[first], jnp.where(jnp.isfinite(tail[-1]), tail[-1], 0.0))
+    return _orbit_attractor(ok, status, period, q, jnp.linalg.eigvals(product), res_norm, step_infos, first)
 
 
 @eqx.filter_jit

@@ -113,50 +113,18 @@ DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
 def _atlas(args):
     import numpy as np
 
-    from .atlas import atlas, to_dataset
-    from .gait import find_gait
-    from .params import Params
+    from .atlas import sweep
 
     values = _param_values(args)
     axes = {k: v for k, v in values.items() if np.ndim(v) == 1}
     if not axes:
         axes = {k: _value_or_range(v) for k, v in DEFAULT_ATLAS.items()}
-    if len(axes) != 2:
-        raise ValueError(f"tcaacg atlas sweeps exactly two parameters as start:stop:count ranges, got {sorted(axes)}")
     scalars = {k: v for k, v in values.items() if k not in axes}
-    names = list(axes)
-    # Check every grid value once, as a batch, before any work.
-    grid = np.meshgrid(*axes.values(), indexing="ij")
-    Params(mode=args.mode, **scalars, **{n: g.ravel() for n, g in zip(names, grid)})
-    # Seed: the gait at the grid point nearest the centre that find_gait can find (basins are
-    # small, so the coarse search misses some walking points); up to five candidates.
-    shape = (len(axes[names[0]]), len(axes[names[1]]))
-    cells = sorted(np.ndindex(shape), key=lambda ij: (ij[0] - (shape[0] - 1) / 2) ** 2 + (ij[1] - (shape[1] - 1) / 2) ** 2)
-    for seed in cells[:5]:
-        base = Params(mode=args.mode, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)})
-        print(f"seed: searching a gait at {names[0]}={axes[names[0]][seed[0]]:g}, {names[1]}={axes[names[1]][seed[1]]:g}", file=sys.stderr)
-        gait = find_gait(base)
-        if gait.status == "ok":
-            break
-    else:
-        raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
-
-    executor = None
-    if args.workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(max_workers=args.workers, mp_context=multiprocessing.get_context("spawn"))
-    try:
-        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=args.iter, chunk_size=args.chunk, workers=args.workers,
-                       executor=executor, store=args.store, progress=True)
-    finally:
-        if executor is not None:
-            executor.shutdown()
-    ds = to_dataset(result, base, axes)
+    ds = sweep(axes, scalars, mode=args.mode, workers=args.workers, store=args.store, n_iter=args.iter,
+               chunk_size=args.chunk, log=lambda line: print(line, file=sys.stderr))
     ds.to_netcdf(args.output)
-    ok = int(np.sum(result["status"] == 0))
-    print(f"{ok} of {result['status'].size} points walk; written to {args.output}")
+    ok = int(np.sum(ds["status"].values == 0))
+    print(f"{ok} of {ds['status'].size} points walk; written to {args.output}")
     return 0
 
 
@@ -175,6 +143,16 @@ def _plot(args):
         for name, (r0, trig, speed, mcot) in points.items():
             print(f"{name}: r0 {r0:g} m, trig {trig:g} rad: speed {speed:.4f} m/s, mCoT {mcot:.4f}")
     print(f"figure written to {args.output}")
+    return 0
+
+
+def _figures(args):
+    from .paper_figures import make_figures
+
+    given = {name: getattr(args, f"atlas_{name}") for name in ("k100", "k300", "impulsive", "basins_k100")}
+    numbers = make_figures(args.out, args.resolution, {k: v for k, v in given.items() if v}, workers=args.workers,
+                           log=lambda line: print(line, file=sys.stderr))
+    print(json.dumps(numbers, indent=2))
     return 0
 
 
@@ -239,7 +217,7 @@ def build_parser():
     walk.add_argument("--plot", default=None, metavar="FILE.png", help="save the stride plot")
     walk.set_defaults(run=_walk)
 
-    sweep = sub.add_parser("atlas", help="gaits over a grid of two parameters (paper Fig. 3) to a netCDF file")
+    sweep = sub.add_parser("atlas", help="gaits over a grid of one or two parameters (paper Fig. 3) to a netCDF file")
     _add_param_flags(sweep, ranges=True)
     sweep.add_argument("-o", "--output", default="atlas.nc", help="netCDF file to write (default atlas.nc)")
     sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core; 1 = in this process)")
@@ -254,6 +232,15 @@ def build_parser():
     plot.add_argument("--no-insets", action="store_true", help="leave out the force insets of sample gaits (a)-(d)")
     plot.add_argument("--metric", choices=["speed", "mcot"], default=None, help="plot this metric of the stable gaits (paper Fig. 4) with p1, p2, p3")
     plot.set_defaults(run=_plot)
+
+    figs = sub.add_parser("figures", help="compute what is missing and write the paper's Figs. 3-6 (PNG and PDF) and numbers.json")
+    figs.add_argument("--out", default="figs", help="folder for the figures and the atlases they need (default figs)")
+    figs.add_argument("--resolution", choices=["small", "paper"], default="small",
+                      help="atlas grids: small (default, minutes) or paper (0.001 m x 0.01 rad, hours on 2 cores)")
+    for name in ("k100", "k300", "impulsive", "basins-k100"):
+        figs.add_argument(f"--atlas-{name}", default=None, metavar="FILE.nc", help=f"reuse this saved {name} atlas")
+    figs.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)")
+    figs.set_defaults(run=_figures)
 
     opt = sub.add_parser(
         "optimise",

@@ -6,10 +6,9 @@ needs (strides) from an atlas dataset written by ``atlas.to_dataset``.
 
 import numpy as np
 
+from .atlas import FIELDS
 from .params import Params
 from .status import PushoffClass, Status
-
-FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
 
 
 def point_params(ds, index: tuple) -> Params:
@@ -121,3 +120,23 @@ def paper_points(ds) -> dict:
             i, j = np.unravel_index(np.argmax(np.where(mask, speed, -np.inf)), speed.shape)
             out[name] = (float(r0[i]), float(trig[j]), float(speed[i, j]), float(mcot[i, j]))
     return out
+
+
+
+def p_star(ds, speed: float = 1.0, mcot: float = 0.08, window=(0.05, 0.01)):
+    """The paper's p* (Fig. 5): a gait "with a wide basin near V = 1 m/s and mCoT = 0.08",
+    found as the stable gait with the largest sum of the three scaled basin lengths among
+    those with ``|V - speed| <= window[0]`` and ``|mCoT - mcot| <= window[1]`` (the paper adds
+    that it is triggered close to the collision: a property to check, not part of the choice).
+    ``ds``: an atlas with basins (``basins.atlas_basins``). Returns ``(r0, trig, speed, mcot,
+    basin_sum)``, or None when no gait with basins lies in the window."""
+    from .basins import VARIABLES
+
+    total = sum(ds[v].values for v in VARIABLES)
+    near = stable_mask(ds) & (np.abs(ds["speed"].values - speed) <= window[0]) & (np.abs(ds["mcot"].values - mcot) <= window[1])
+    score = np.where(near & np.isfinite(total), total, -np.inf)
+    if not np.isfinite(score.max()):
+        return None
+    i, j = np.unravel_index(np.argmax(score), score.shape)
+    return (float(ds["r0"].values[i]), float(ds["trig"].values[j]), float(ds["speed"].values[i, j]),
+            float(ds["mcot"].values[i, j]), float(total[i, j]))

@@ -153,3 +153,32 @@ def plot_metric(ds, metric: str, points: dict | None = None, path=None):
         fig.savefig(path, dpi=150)
         plt.close(fig)
     return fig
+
+
+FRONT_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple")
+
+
+def plot_fronts(models: dict, points: dict | None = None, path=None):
+    """Paper Fig. 6: the (mCoT, speed) of every stable gait of each model (``{label: gaits}``,
+    gaits a dict with ``speed`` and ``mcot`` arrays, as ``pareto.stable_gaits`` gives), each
+    with its Pareto front (fastest at each cost, cheapest at each speed) as a staircase; ``points``
+    (``{name: (speed, mcot)}``) marked. Returns the figure."""
+    from .pareto import pareto_front
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    for (label, gaits), colour in zip(models.items(), FRONT_COLOURS):
+        speed, mcot = np.asarray(gaits["speed"]), np.asarray(gaits["mcot"])
+        ax.scatter(mcot, speed, s=3, color=colour, alpha=0.25, lw=0)
+        front = pareto_front(speed, mcot)
+        ax.step(mcot[front], speed[front], where="post", color=colour, lw=1.8, label=f"{label} ({len(speed)} stable gaits)")
+    for name, (px, py) in (points or {}).items():
+        ax.plot(py, px, "o", mfc="white", mec="k", ms=5)
+        ax.annotate(name, (py, px), xytext=(4, 4), textcoords="offset points", fontsize=9)
+    ax.set_xlabel(METRIC_LABELS["mcot"])
+    ax.set_ylabel(METRIC_LABELS["speed"])
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title("stable gaits and their Pareto fronts", fontsize=10)
+    if path is not None:
+        fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return fig

@@ -54,4 +54,5 @@ def test_atlas_and_plot_commands_write_a_dataset_and_a_figure(tmp_path):
     assert ds["status"].dims == ("r0", "trig") and ds["fixed_point"].shape == (3, 3, 3)
     assert np.all(ds["status"].values == 0) and np.all(ds["period"].values == 1)
     assert main(["plot", str(nc), "-o", str(png)]) == 0 and png.stat().st_size > 10_000
-    assert main(["atlas", "--r0", "0:0.2:3", "-o", str(nc)]) == 2  # one range only: a clear error
+    three = ["--r0", "0:0.2:3", "--trig", "-0.3:-0.2:2", "--k", "100:200:2"]
+    assert main(["atlas", *three, "-o", str(nc)]) == 2  # three ranges: a clear error
