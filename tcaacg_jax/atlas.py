@@ -75,8 +75,9 @@ def atlas(
     """Attractors over the 1-D or 2-D grid ``axes`` (``{field: values[, field2: values2]}``)
     of the walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices (``(i,)`` or
     ``(i, j)``) to start states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
-    ``attempts``. ``workers``: how many chunks the executor runs at once. ``progress``: ``True`` for a tqdm progress bar (points with a result), or a
-    callable ``progress(done, total)`` called after every chunk."""
+    ``attempts``. ``workers``: how many chunks the executor runs at once. ``progress``:
+    ``True`` for a tqdm progress bar (points with a result), a callable ``progress(done,
+    total)`` called after every chunk, or False/None for none."""
     names = list(axes)
     if len(names) not in (1, 2):
         raise ValueError(f"atlas sweeps one or two parameters, got {names}")
@@ -100,6 +101,8 @@ def atlas(
 
         bar = tqdm(total=total, unit="point", desc="atlas", smoothing=0.1)
         progress = lambda done, _: bar.update(done - bar.n)  # noqa: E731
+    elif not callable(progress):
+        progress = None  # False or None: no progress report
 
     def run_wave(wave, starts):
         order = sorted(starts)
