@@ -5,6 +5,7 @@ part of the compile key)."""
 import sys
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -50,3 +51,11 @@ def params_dict(p: "tc.Params") -> dict:
     """A scalar Params as the plain dict the scipy reference takes."""
     names = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
     return {**{n: float(getattr(p, n)) for n in names}, "mode": p.mode}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    """Free each test module's compiled programs when it ends: one process holding every
+    program of the suite ran out of memory mappings (vm.max_map_count) and aborted."""
+    yield
+    jax.clear_caches()
