@@ -2,15 +2,25 @@
 compiled once per session: tests share parameter objects and configs (static fields are
 part of the compile key)."""
 
+import os
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-import pytest
+# Compiled programs are shared through JAX's persistent cache: between the two xdist workers,
+# and after each module frees its programs (below). Equinox's runtime checks are host
+# callbacks, which that cache cannot hold; as NaNs (what the command line uses) it can.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+os.environ.setdefault("TCAACG_CACHE", str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax"))
 
-import tcaacg_jax as tc
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import tcaacg_jax as tc  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 sys.path.insert(0, str(Path(__file__).parent))
 

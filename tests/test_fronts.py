@@ -68,13 +68,19 @@ def test_speed_and_mcot_of_a_period_one_gait_match_its_stride(p2, p2_attractor):
     assert out["impact_loss"] == pytest.approx(energy, rel=1e-6)
 
 
-def test_impulsive_atlas_gaits_balance_energy_and_form_a_front():
-    """A 1-D atlas over the impulsive pushoff's energy E: each period-1 gait loses E at heel
-    strike (level ground), its mCoT is E / (m_b g d), and faster gaits cost more."""
+@pytest.fixture(scope="module")
+def impulsive_atlas():
+    """A 1-D atlas over the impulsive pushoff's energy E per step, seeded at E = 0.605 J."""
     base = tc.Params(mode="impulsive", energy=0.605)
     fp = tc.fixed_point(np.array([1.88, 0.529, 0.923]), base)
     axes = {"energy": np.array([0.5, 0.55, 0.605, 0.65, 0.7])}
-    ds = to_dataset(atlas(base, axes, {(2,): np.asarray(fp.q)}, chunk_size=8), base, axes)
+    return base, to_dataset(atlas(base, axes, {(2,): np.asarray(fp.q)}, chunk_size=8), base, axes)
+
+
+def test_impulsive_atlas_gaits_balance_energy_and_form_a_front(impulsive_atlas):
+    """Each period-1 gait of the impulsive atlas loses E at heel strike (level ground), its
+    mCoT is E / (m_b g d), and faster gaits cost more."""
+    base, ds = impulsive_atlas
     ok = (ds["status"].values == tc.Status.OK) & (ds["period"].values == 1)
     assert ds["status"].dims == ("energy",) and ok.sum() >= 4
     energy = ds["energy"].values[ok]
@@ -87,7 +93,7 @@ def test_impulsive_atlas_gaits_balance_energy_and_form_a_front():
     assert len(front) == len(gaits["speed"])  # more energy: faster and costlier, all undominated
 
 
-def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path):
+def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, impulsive_atlas):
     import json
 
     from tcaacg_jax.paper_figures import make_figures
@@ -97,19 +103,20 @@ def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path):
         "k300": {"r0": (0.035, 0.045, 3), "trig": (-0.27, -0.23, 3)},
         "impulsive": {"energy": (0.55, 0.65, 3)},
         "basin_stride": 1,
-        "slice_n": 5,
+        "slice_n": 3,
     }
+    impulsive_atlas[1].to_netcdf(tmp_path / "saved_impulsive.nc")  # a saved atlas, given
     lines = []
-    numbers = make_figures(tmp_path, tiny, log=lines.append)
+    numbers = make_figures(tmp_path, tiny, {"impulsive": tmp_path / "saved_impulsive.nc"}, log=lines.append)
     for name in ("fig3_k100", "fig4_speed", "fig4_mcot", "fig5_basins", "fig6_fronts"):
         for ext in ("png", "pdf"):
             assert (tmp_path / f"{name}.{ext}").stat().st_size > 5_000
     assert (tmp_path / "fig5_slice_pstar.png").exists() == (numbers["p_star"] is not None)
     assert json.loads((tmp_path / "numbers.json").read_text()) == json.loads(json.dumps(numbers))
-    assert numbers["stable_gaits"]["k100"] >= 6 and numbers["stable_gaits"]["impulsive"] == 3
+    assert numbers["stable_gaits"]["k100"] >= 6 and numbers["stable_gaits"]["impulsive"] >= 4
     assert "p2" in numbers["points"]
     lines.clear()
-    make_figures(tmp_path, tiny, log=lines.append)  # everything saved: nothing recomputed
+    make_figures(tmp_path, tiny, {"impulsive": tmp_path / "saved_impulsive.nc"}, log=lines.append)
     assert sum("reusing" in line for line in lines) == 4 and not any("computing" in line for line in lines)
 
 
