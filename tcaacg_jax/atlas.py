@@ -203,15 +203,16 @@ def to_dataset(result: dict, base, axes: dict):
 
 
 def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers: int = 1, store=None,
-          n_iter: int = 120, chunk_size: int = 128, progress=True, log=None):
+          n_iter: int = 120, chunk_size: int = 128, progress=True, log=None, executor: Executor | None = None):
     """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
     run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
 
     ``scalars``: the walker's other fields (defaults otherwise). The seed is the gait
     ``find_gait`` finds at the grid point nearest the centre, trying the three points nearest
     it, then points a quarter, a half and three quarters of the way out (basins are small, so
-    the coarse search misses some walking points). ``workers > 1`` runs
-    chunks in that many spawned processes. ``log``: a callable for one-line messages."""
+    the coarse search misses some walking points). ``workers > 1`` runs chunks in that many
+    processes: those of ``executor`` if given (so several sweeps share its compiled programs),
+    else of a pool spawned for this sweep. ``log``: a callable for one-line messages."""
     from .gait import find_gait
     from .params import Params
 
@@ -236,16 +237,22 @@ def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers
     else:
         raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
 
-    executor = None
-    if workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    own = executor is None and workers > 1
+    if own:
+        executor = process_pool(workers)
     try:
         result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=n_iter, chunk_size=chunk_size, workers=workers,
                        executor=executor, store=store, progress=progress)
     finally:
-        if executor is not None:
+        if own:
             executor.shutdown()
     return to_dataset(result, base, axes)
+
+
+def process_pool(workers: int) -> Executor:
+    """A pool of ``workers`` spawned processes for ``atlas`` chunks (spawned: JAX is not
+    fork-safe)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))

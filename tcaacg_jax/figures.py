@@ -43,7 +43,7 @@ def fig3_samples(ds, tries: int = 12) -> list:
     from .simulate import stride
 
     dims = ds["status"].dims
-    stable = (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1) & (ds["period"].values == 1)
+    stable = stable_mask(ds) & (ds["period"].values == 1)
     klass = ds["pushoff_class"].values
     found = {}
 

@@ -69,7 +69,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     Returns ``numbers.json``'s content."""
     import xarray as xr
 
-    from .atlas import sweep
+    from .atlas import process_pool, sweep
     from .basin_plots import plot_basin_slice, plot_basins
     from .basins import basin_slice
     from .figures import fig3_samples, p_star, paper_numbers, paper_points, point_params
@@ -96,10 +96,16 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         ds.to_netcdf(path)
         return ds
 
+    # One pool for every atlas: its processes compile the attractor programs once.
+    pool = process_pool(workers) if workers > 1 else None
     ds = {}
-    for name, (mode, fixed) in MODELS.items():
-        axes = {k: np.linspace(*v) for k, v in res[name].items()}
-        ds[name] = load_or(name, lambda: sweep(axes, fixed, mode=mode, workers=workers, log=log))
+    try:
+        for name, (mode, fixed) in MODELS.items():
+            axes = {k: np.linspace(*v) for k, v in res[name].items()}
+            ds[name] = load_or(name, lambda: sweep(axes, fixed, mode=mode, workers=workers, log=log, executor=pool))
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
     def basins():
         from .basins import atlas_basins

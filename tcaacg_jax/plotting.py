@@ -6,6 +6,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .figures import stable_mask  # noqa: E402
 from .simulate import Stride  # noqa: E402
 from .status import PUSHOFF_CLASS_NAMES  # noqa: E402
 
@@ -83,7 +84,7 @@ def plot_atlas(ds, samples=(), path=None):
     # The first swept coordinate (r0 in the paper) runs along x; arrays are (x, y), hence .T.
     x_name, y_name = ds["status"].dims
     x, y = ds[x_name].values, ds[y_name].values
-    walking = ((ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)).T
+    walking = stable_mask(ds).T
     period = np.where(walking, ds["period"].values.T, 0)
     category = np.select([period == p for p in PERIOD_COLOURS], list(range(1, 5)), 0)
     if samples:
@@ -135,7 +136,7 @@ def plot_metric(ds, metric: str, points: dict | None = None, path=None):
         raise ValueError(f"metric must be one of {sorted(METRIC_LABELS)}, got {metric!r}")
     x_name, y_name = ds["status"].dims
     x, y = ds[x_name].values, ds[y_name].values
-    stable = ((ds["status"].values == 0) & (ds["max_abs_eig"].values < 1)).T
+    stable = stable_mask(ds).T
     value = np.where(stable, ds[metric].values.T, np.nan)
     fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
     mesh = ax.pcolormesh(x, y, value, cmap="viridis", shading="nearest")
