@@ -1,0 +1,150 @@
+"""A chunk store that survives kills, corruption and concurrent writers.
+
+A sweep (``atlas.atlas``) keeps each finished chunk of results in a folder so that a rerun
+resumes where the last one stopped. Three things can go wrong with such a file, and each is
+handled here:
+
+- a process killed while writing leaves half a file: ``save_chunk`` writes to a temporary file
+  with a unique name in the same folder, flushes and fsyncs it, and only then renames it onto
+  the target with ``os.replace`` (atomic on POSIX and Windows), so the target is either absent,
+  the previous complete version or the new complete version;
+- a file truncated or garbled later (disk, copy, user): every file carries the sha256 of its
+  arrays, and ``load_chunk`` checks it, the expected keys and the leading length, and returns
+  ``None`` (saying so in one line on stderr) so that the caller recomputes the chunk rather
+  than read it as data;
+- two processes finishing the same chunk at once: each writes its own temporary file and the
+  last rename wins; both versions are complete, so readers never see a mix.
+
+``store_key`` names a sweep's files by a hash of everything that changes a result: the caller's
+description of the sweep (parameters, grid, seeds, iteration counts) plus the solver settings
+and the versions of this package and of the numerical libraries it runs on.
+"""
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+CHECKSUM = "__sha256__"  # the entry of a chunk file that holds the checksum of the others
+
+
+def checksum(out: dict) -> str:
+    """The sha256 (hex) of the arrays of ``out``: names, dtypes, shapes and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(out):
+        a = np.ascontiguousarray(out[name])
+        digest.update(json.dumps([name, a.dtype.str, a.shape]).encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
+def save_chunk(path, out: dict) -> None:
+    """Write the arrays ``out`` to ``path`` (an ``.npz`` file) atomically, with their checksum.
+
+    The data go to a uniquely named temporary file beside ``path`` (same file system, so the
+    rename is atomic; unique, so concurrent writers of one chunk do not share it), flushed and
+    fsynced before ``os.replace`` puts it in place; the folder is fsynced after, so a crash
+    does not lose the rename. On any error the temporary file is removed and the error raised."""
+    path = Path(path)
+    arrays = {name: np.asarray(value) for name, value in out.items()}
+    if CHECKSUM in arrays:
+        raise ValueError(f"{CHECKSUM!r} is reserved for the checksum of a chunk file")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays, **{CHECKSUM: np.asarray(checksum(arrays))})
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_folder(path.parent)
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (a no-op where folders cannot be opened, e.g. Windows)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def load_chunk(path, keys, n: int) -> dict | None:
+    """The arrays of the chunk file ``path`` if it is complete and what the caller expects, else None.
+
+    ``keys``: the names the file must hold (no more, no fewer); ``n``: the leading length of
+    every array (the chunk's number of points). A missing file gives None silently; a file that
+    cannot be read (truncated, garbled, not an npz), whose checksum does not match, or whose keys
+    or lengths differ gives None and one line on stderr, so that the caller recomputes the chunk
+    (``save_chunk`` then replaces the bad file)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    arrays, problem = _read(path, keys, n)
+    if problem is not None:
+        print(f"store: chunk {path} {problem}; recomputing it", file=sys.stderr)
+        return None
+    return arrays
+
+
+def _read(path: Path, keys, n: int) -> tuple[dict, str | None]:
+    """The arrays of a chunk file and what is wrong with it (None if nothing)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
+        return {}, f"is unreadable ({type(err).__name__}: {err})"
+    stored = arrays.pop(CHECKSUM, None)
+    if stored is None or stored.shape != () or str(stored) != checksum(arrays):
+        return arrays, "fails its checksum"
+    if set(arrays) != set(keys):
+        return arrays, f"holds {sorted(arrays)}, expected {sorted(keys)}"
+    lengths = {name: a.shape[0] if a.ndim else None for name, a in arrays.items()}
+    if any(length != n for length in lengths.values()):
+        return arrays, f"has leading lengths {lengths}, expected {n}"
+    return arrays, None
+
+
+def solver_settings(config) -> dict:
+    """The fields of a ``SolverConfig`` as JSON-able values (the solver by its class name)."""
+    import dataclasses
+
+    return {f.name: _plain(getattr(config, f.name)) for f in dataclasses.fields(config)}
+
+
+def _plain(value):
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    return type(value).__qualname__
+
+
+def store_key(spec: dict, config=None) -> str:
+    """A short hash (12 hex digits) naming a sweep's chunk files, so one store holds several sweeps.
+
+    ``spec``: a JSON-able description of the sweep (parameters, grid, seeds, iterations, chunking);
+    to it are added the solver settings ``config`` (default: the map's ``DEFAULT_CONFIG``) and
+    the versions of tcaacg_jax, jax, diffrax and equinox, so that a store written with other
+    settings or code is never read as this sweep's results."""
+    from importlib.metadata import version
+
+    from . import __version__
+    from .poincare import DEFAULT_CONFIG
+
+    full = {
+        **spec,
+        "solver_settings": solver_settings(DEFAULT_CONFIG if config is None else config),
+        "versions": {"tcaacg_jax": __version__, **{lib: version(lib) for lib in ("jax", "diffrax", "equinox")}},
+    }
+    return hashlib.sha1(json.dumps(full, sort_keys=True).encode()).hexdigest()[:12]
