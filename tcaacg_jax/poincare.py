@@ -4,10 +4,22 @@
 A step is: single support with pushoff (``stance.py``) -> heel strike (``heel_strike.py``)
 -> double support (``phases/double_support.py``, skipped for rigid legs) -> liftoff
 (``liftoff.py``). The map is a pure function of (q, params): it jits, vmaps over states and
-parameters together, and differentiates in forward mode (default) or reverse mode
-(``SolverConfig(adjoint="reverse")``).
+parameters together, and differentiates in forward and reverse mode.
+
+With the default ``SolverConfig(adjoint="forward")`` the solves use ``diffrax.ForwardMode``,
+which JAX cannot transpose (reverse mode through ``lax.while_loop``). The public map
+(``poincare_map``, ``map_batch``, and ``simulate`` in ``simulate.py``) therefore carries a
+custom JVP rule (``step_forward``): it computes the Jacobian with respect to the inputs that
+have tangents in forward mode and returns ``J @ tangent``. That tangent map is linear in the
+tangent and everything else depends on the primals only, so JAX can transpose it: ``jax.grad``,
+``jax.vjp`` and ``jax.jacrev`` work with the default settings. ``jax.jacfwd`` costs what it did
+(one forward-mode pass per input component); a single ``jax.jvp`` now costs one pass per
+component of the inputs that carry tangents, rather than one. ``adjoint="reverse"`` (``RecursiveCheckpointAdjoint``)
+differentiates the solves in reverse mode directly instead. The internal paths (Newton,
+attractors, the atlas) call ``_step`` and differentiate it in forward mode themselves.
 """
 
+import functools
 from typing import NamedTuple
 
 import diffrax
@@ -15,6 +27,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
+from jax.flatten_util import ravel_pytree
 
 from . import events
 from .heel_strike import heel_strike
@@ -177,6 +191,51 @@ def _map_jit(q, p, config):
     return q_next, info
 
 
+def step_forward(fn, config: SolverConfig):
+    """``fn(q, p, config)`` (a step of the map, or walk, returning a pytree) made reverse-differentiable.
+
+    With ``adjoint="reverse"`` that is ``fn`` itself. With forward-mode solves it is ``fn`` wrapped
+    in a ``jax.custom_jvp`` whose rule builds the Jacobian of the inexact outputs with respect
+    to the inputs that carry tangents (``jax.jacfwd``; symbolic zeros leave the others out) and
+    returns ``J @ tangent``, which JAX can transpose (see the module docstring). Integer outputs
+    (status codes, counts) have zero tangents."""
+    if config.adjoint == "reverse":
+        return functools.partial(fn, config=config)
+
+    @jax.custom_jvp
+    def wrapped(q, p):
+        return fn(q, p, config=config)
+
+    @functools.partial(wrapped.defjvp, symbolic_zeros=True)
+    def _jvp(primals, tangents):
+        leaves, treedef = jax.tree_util.tree_flatten(primals)
+        dleaves = jax.tree_util.tree_leaves(tangents, is_leaf=lambda t: isinstance(t, SymbolicZero))
+        active = [i for i, t in enumerate(dleaves) if not isinstance(t, SymbolicZero)]
+        x, unravel_x = ravel_pytree([leaves[i] for i in active])
+        dx, _ = ravel_pytree([dleaves[i] for i in active])
+
+        def flat(x):
+            inputs = list(leaves)
+            for i, value in zip(active, unravel_x(x)):
+                inputs[i] = value
+            out = fn(*jax.tree_util.tree_unflatten(treedef, inputs), config=config)
+            floats, others = eqx.partition(out, eqx.is_inexact_array)
+            return ravel_pytree(floats)[0], (floats, others)
+
+        jac, (floats, others) = jax.jacfwd(flat, has_aux=True)(x)
+        dfloats = ravel_pytree(floats)[1](jac @ dx)
+        dothers = jax.tree_util.tree_map(SymbolicZero.from_primal_value, others)
+        return eqx.combine(floats, others), eqx.combine(dfloats, dothers, is_leaf=lambda t: isinstance(t, SymbolicZero))
+
+    return wrapped
+
+
+@eqx.filter_jit
+def _map_public(q, p, config):
+    """The map as the public functions differentiate it (``step_forward``)."""
+    return step_forward(_map_jit, config)(q, p)
+
+
 def check_state(q, p: Params) -> None:
     """Raise ValueError unless ``q`` (concrete, shape ``p.shape + (3,)``) is a finite state on
     the Poincare section: ``arccos(l/(l+r0)) <= theta_n < pi/2``."""
@@ -217,7 +276,7 @@ def poincare_map(q, params: Params, config: SolverConfig = DEFAULT_CONFIG):
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((q, params)))
     if not traced:
         check_state(q, params)
-    return _map_jit(jnp.asarray(q, jnp.float64), params, config)
+    return _map_public(jnp.asarray(q, jnp.float64), params, config)
 
 
 @eqx.filter_jit
@@ -232,5 +291,6 @@ def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: 
     size = min(chunk, n)
     pad = -n % size  # pad with copies of the first member: one chunk shape, one compile
     padded = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), (qs, params))
-    out = jax.lax.map(lambda a: _map_jit(a[0], a[1], config), padded, batch_size=size)
+    step = step_forward(_map_jit, config)
+    out = jax.lax.map(lambda a: step(a[0], a[1]), padded, batch_size=size)
     return jax.tree_util.tree_map(lambda x: x[:n], out)

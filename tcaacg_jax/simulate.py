@@ -10,9 +10,9 @@ import numpy as np
 from .energy import double_support_energy, single_support_energy
 from .phases.double_support import double_support_field, rear_leg
 from .phases.pushoff import impeding_force, propulsive_force
-from .poincare import DEFAULT_CONFIG, _step, check_state
-from .solver import SolverConfig
 from .phases.single_support import single_support_field
+from .poincare import DEFAULT_CONFIG, _map_jit, _step, check_state, step_forward
+from .solver import SolverConfig
 from .status import Status
 
 
@@ -22,10 +22,12 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
 
     Returns ``(qs, infos)``: ``qs`` of shape ``(n_steps + 1, 3)`` (``qs[0] = q0``) and a
     ``StepInfo`` whose fields have shape ``(n_steps,)``. Once a step fails, its status repeats
-    for every later step and the state stays at the last good one."""
+    for every later step and the state stays at the last good one. Differentiable in forward and
+    reverse mode with any ``config`` (each step is ``poincare.step_forward``)."""
+    step = step_forward(_map_jit, config)
 
     def one(q, _):
-        q_next, info, _ = _step(q, params, config)
+        q_next, info = step(q, params)
         return q_next, (q_next, info)
 
     _, (qs, infos) = jax.lax.scan(one, jnp.asarray(q0, jnp.float64), length=n_steps)
