@@ -1,31 +1,35 @@
 """The gait atlas: the attractor at every point of a parameter grid (paper Fig. 3).
 
-Basins are small (MODEL.md, "Finding gaits"), so a grid is solved by continuation in waves:
-wave 0 solves the seed points; each later wave solves every not-yet-solved neighbour (8-way)
-of the points the previous wave solved, starting from that neighbour's fixed point. A point
-that failed from one neighbour is tried once more from another. When the waves stop, the
-points no wave reached are tried from the nearest solved point (a bridging wave, across bands
-without gaits), and the waves go on from what that solved. Every point thus carries the status
-of a real computation.
+Basins are small (docs/model.md, "Finding gaits"), so a grid is solved by continuation in
+waves: wave 0 solves the seed points; each later wave solves every not-yet-solved neighbour
+(8-way) of the points the previous wave solved, by following that neighbour's orbit to the
+point in as many parameter sub-steps as it needs (``attractor.continued_attractors``): where
+the orbit arrives stable it is the attractor; where it lost stability on the way (a
+period-doubling band) or could not be followed, walks from the tracked state find the new
+attractor. A point that failed from one neighbour is tried once more from another. When the
+waves stop, the points no wave reached are tried from the nearest solved point (a bridging
+wave, across bands without gaits); when those stop too, ``find_gait`` (what ``tcaacg walk``
+does) searches every point still without a gait (``search=True``), and the waves go on from
+what it found. Only solved points are ever continued from: a failure's state is never used.
 
 A wave is cut into chunks of at most ``chunk_size`` points, and into at least ``workers``
-chunks when it has enough points (continuation waves are often smaller than a chunk); each chunk is one vmapped
-``attractors_batch`` call, submitted to a ``concurrent.futures.Executor`` (in-process by
-default). With ``store=DIR`` each finished chunk is written to ``DIR`` as it completes, and a
-rerun with the same grid and store loads finished chunks instead of recomputing them (the waves
-are deterministic, so an interrupted sweep resumes where it stopped).
+chunks when it has enough points (continuation waves are often smaller than a chunk); each
+chunk is one task submitted to a ``concurrent.futures.Executor`` (in-process by default). With
+``store=DIR`` each finished chunk is written to ``DIR`` as it completes (atomically, with a
+checksum: ``store.py``), and a rerun with the same grid and store loads finished chunks instead
+of recomputing them (the waves are deterministic, so an interrupted sweep resumes where it
+stopped).
 """
 
-import hashlib
-import json
 from concurrent.futures import Executor, Future
 from pathlib import Path
 
 import numpy as np
 
+from .sensitivity import PARAMETER_FIELDS as FIELDS
 from .status import Status
+from .store import load_chunk, save_chunk, store_key
 
-FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
 OUTPUTS = (
     "status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "impact_loss",
@@ -42,15 +46,41 @@ class InProcessExecutor(Executor):
         return future
 
 
-def solve_chunk(qs: np.ndarray, fields: dict, mode: str, n_iter: int) -> dict:
-    """Attractor search for one chunk (top-level, so that worker processes can run it)."""
+def solve_chunk(kind: str, qs: np.ndarray, periods: np.ndarray, sources: dict, fields: dict, mode: str,
+                n_iter: int) -> dict:
+    """One chunk of an atlas (top-level, so that worker processes can run it).
+
+    ``kind == "continue"``: the attractors at the walkers ``fields`` continued from the
+    solved walkers ``sources`` whose period-``periods`` orbits pass through ``qs``
+    (``attractor.continued_attractors``). ``kind == "search"``: ``find_gait`` at each walker
+    (``qs``, ``periods``, ``sources`` unused), its gait then measured as a continued one from
+    itself; ``found`` marks the walkers where it found one."""
     import jax.numpy as jnp
 
-    from .attractor import attractors_batch
+    from .attractor import continued_attractors
     from .params import Params
 
-    out = attractors_batch(jnp.asarray(qs), Params(mode=mode, **fields), n_iter)
-    return {name: np.asarray(getattr(out, name)) for name in OUTPUTS}
+    target = Params(mode=mode, **fields)
+    if kind == "search":
+        from .gait import find_gait
+
+        found = np.zeros(len(periods), bool)
+        qs, periods = np.zeros((len(periods), 3)), np.ones(len(periods), np.int64)
+        for i in range(len(periods)):
+            gait = find_gait(target[i])
+            if gait.status == "ok":
+                found[i], qs[i], periods[i] = True, gait.fixed_point, gait.period
+        out = {name: np.zeros((len(periods),) + ((3,) if name == "q" else ())) for name in OUTPUTS}
+        out["status"] = np.full(len(periods), Status.APERIODIC, np.int64)
+        if found.any():
+            pick = np.flatnonzero(found)
+            got = continued_attractors(jnp.asarray(qs[pick]), periods[pick], target[pick], target[pick], n_iter)
+            for name in OUTPUTS:
+                out[name][pick] = np.asarray(getattr(got, name))
+        out["found"] = found
+        return out
+    got = continued_attractors(jnp.asarray(qs), periods, Params(mode=mode, **sources), target, n_iter)
+    return {name: np.asarray(getattr(got, name)) for name in OUTPUTS}
 
 
 def _neighbours(index, shape):
@@ -71,13 +101,17 @@ def atlas(
     workers: int = 1,
     store=None,
     progress=None,
+    search: bool = True,
 ):
     """Attractors over the 1-D or 2-D grid ``axes`` (``{field: values[, field2: values2]}``)
     of the walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices (``(i,)`` or
-    ``(i, j)``) to start states. Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
-    ``attempts``. ``workers``: how many chunks the executor runs at once. ``progress``:
-    ``True`` for a tqdm progress bar (points with a result), a callable ``progress(done,
-    total)`` called after every chunk, or False/None for none."""
+    ``(i, j)``) to a start state (period 1) or a ``(state, period)`` pair of a gait there.
+    Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
+    ``attempts`` and ``searched``. ``workers``: how many chunks the executor runs at once.
+    ``progress``: ``True`` for a tqdm progress bar (points with a result), a callable
+    ``progress(done, total)`` called after every chunk, or False/None for none. ``search``:
+    run ``find_gait`` at every point that continuation leaves without a gait (module
+    docstring); every gait ``tcaacg walk`` finds at a grid point is then in the atlas."""
     names = list(axes)
     if len(names) not in (1, 2):
         raise ValueError(f"atlas sweeps one or two parameters, got {names}")
@@ -85,7 +119,8 @@ def atlas(
     shape = tuple(len(v) for v in values)
     executor = executor or InProcessExecutor()
     store = None if store is None else Path(store)
-    key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers)
+    seeds = {tuple(ij): (s if isinstance(s, tuple) else (s, 1)) for ij, s in seeds.items()}
+    key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search)
     if store is not None:
         store.mkdir(parents=True, exist_ok=True)
 
@@ -94,6 +129,7 @@ def atlas(
     result["period"] = np.zeros(shape, np.int64)
     result["pushoff_class"] = np.zeros(shape, np.int64)
     attempts = np.zeros(shape, np.int64)
+    searched = np.zeros(shape, bool)
     total = int(np.prod(shape))
     bar = None
     if progress is True:
@@ -104,74 +140,101 @@ def atlas(
     elif not callable(progress):
         progress = None  # False or None: no progress report
 
-    def run_wave(wave, starts):
+    def point_fields(points):
+        fields = {f: np.full(len(points), float(getattr(base, f))) for f in FIELDS}
+        for n, v in zip(names, values):
+            fields[n] = v[[ij[names.index(n)] for ij in points]]
+        return fields
+
+    def run_wave(wave, starts, kind="continue"):
+        """``starts``: {target index: source index, or None for a seed} (kind "continue"), or
+        {target index: None} (kind "search")."""
         order = sorted(starts)
         # At least one chunk per worker: continuation waves are often smaller than a chunk.
         n_chunks = max(-(-len(order) // chunk_size), min(workers, -(-len(order) // MIN_SHARE)))
         chunks = [[order[i] for i in c] for c in np.array_split(np.arange(len(order)), n_chunks)]
+        keys = OUTPUTS + (("found",) if kind == "search" else ())
         futures = []
         for c, chunk in enumerate(chunks):
             path = None if store is None else store / f"{key}-wave{wave:04d}-chunk{c:04d}.npz"
-            if path is not None and path.exists():
-                futures.append((chunk, path, None))
+            out = None if path is None else load_chunk(path, keys, len(chunk))
+            if out is not None:
+                futures.append((chunk, path, out, None))
                 continue
-            fields = {f: np.full(len(chunk), float(getattr(base, f))) for f in FIELDS}
-            for n, v in zip(names, values):
-                fields[n] = v[[ij[names.index(n)] for ij in chunk]]
-            qs = np.stack([starts[ij] for ij in chunk])
-            futures.append((chunk, path, executor.submit(solve_chunk, qs, fields, base.mode, n_iter)))
-        for chunk, path, future in futures:
-            if future is None:
-                out = dict(np.load(path))
+            sources = [ij if starts[ij] is None else starts[ij] for ij in chunk]
+            if kind == "search":
+                qs, periods = np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64)
             else:
+                qs = np.stack([seeds[ij][0] if starts[ij] is None else result["q"][starts[ij]] for ij in chunk])
+                periods = np.array([seeds[ij][1] if starts[ij] is None else result["period"][starts[ij]]
+                                    for ij in chunk])
+            task = (kind, qs, periods, point_fields(sources), point_fields(chunk), base.mode, n_iter)
+            futures.append((chunk, path, None, executor.submit(solve_chunk, *task)))
+        for chunk, path, out, future in futures:
+            if future is not None:
                 out = future.result()
                 if path is not None:
-                    np.savez(path.with_suffix(".tmp.npz"), **out)
-                    path.with_suffix(".tmp.npz").replace(path)
+                    save_chunk(path, out)
             for k, ij in enumerate(chunk):
-                attempts[ij] += 1
+                if kind == "search":
+                    searched[ij] = True
+                    if not out["found"][k] and result["status"][ij] >= 0:
+                        continue  # keep the code continuation gave
+                else:
+                    attempts[ij] += 1
                 if result["status"][ij] != Status.OK:
                     for name in OUTPUTS:
                         result[name][ij] = out[name][k]
             if progress is not None:
                 progress(int(np.sum(result["status"] >= 0)), total)
 
-    wave, starts = 0, {tuple(ij): np.asarray(q, np.float64) for ij, q in seeds.items()}
-    while starts:
-        run_wave(wave, starts)
-        wave += 1
-        solved_now = [ij for ij in starts if result["status"][ij] == Status.OK]
+    def next_wave(solved_now):
         starts = {}
         for ij in solved_now:
             for nb in _neighbours(ij, shape):
                 if result["status"][nb] != Status.OK and attempts[nb] < 2 and nb not in starts:
-                    starts[nb] = result["q"][ij]
+                    starts[nb] = ij
+        return starts
+
+    wave, kind, starts = 0, "continue", {ij: None for ij in seeds}
+    while starts:
+        run_wave(wave, starts, kind)
+        wave += 1
+        starts = next_wave([ij for ij in starts if result["status"][ij] == Status.OK])
+        kind = "continue"
+        if starts:
+            continue
         solved = np.argwhere(result["status"] == Status.OK)
         untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
-        if not starts and untried and len(solved):
+        if untried and len(solved):
             # A bridging wave: every point no wave reached, from the nearest solved point; the
             # waves then go on from what it solved (regions cut off by a band without gaits).
             for ij in untried:
-                nearest = solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))]
-                starts[ij] = result["q"][tuple(nearest)]
+                starts[ij] = tuple(solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))])
+        elif search:
+            # The last resort, what ``tcaacg walk`` does, at every point still without a gait.
+            starts = {tuple(ij): None for ij in np.argwhere((result["status"] != Status.OK) & ~searched)}
+            kind = "search"
     if bar is not None:
         bar.close()
     result["attempts"] = attempts
+    result["searched"] = searched
     return result
 
 
-def _grid_key(base, axes, seeds, n_iter, chunk_size, workers) -> str:
+def _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search) -> str:
     """A short hash naming this sweep's chunk files, so a store can hold several sweeps."""
     spec = {
         "base": {f: float(getattr(base, f)) for f in FIELDS},
         "mode": base.mode,
         "axes": {k: np.asarray(v, np.float64).round(15).tolist() for k, v in axes.items()},
-        "seeds": {str(tuple(k)): np.asarray(v, np.float64).round(15).tolist() for k, v in seeds.items()},
+        "seeds": {str(k): [np.asarray(q, np.float64).round(15).tolist(), int(p)] for k, (q, p) in seeds.items()},
         "n_iter": n_iter,
         "chunk_size": chunk_size,
         "workers": workers,
+        "search": search,
     }
-    return hashlib.sha1(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
+    return store_key(spec)
 
 
 def to_dataset(result: dict, base, axes: dict):
@@ -188,7 +251,7 @@ def to_dataset(result: dict, base, axes: dict):
     coords["component"] = ["theta_s_dot", "theta_n", "theta_n_dot"]
     data = {
         name: (dims, result[name])
-        for name in OUTPUTS + ("attempts",)
+        for name in OUTPUTS + ("attempts", "searched")
         if name != "q"
     }
     data["fixed_point"] = (dims + ("component",), result["q"])
@@ -241,7 +304,7 @@ def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers
     if own:
         executor = process_pool(workers)
     try:
-        result = atlas(base, axes, {seed: gait.fixed_point}, n_iter=n_iter, chunk_size=chunk_size, workers=workers,
+        result = atlas(base, axes, {seed: (np.asarray(gait.fixed_point), gait.period)}, n_iter=n_iter, chunk_size=chunk_size, workers=workers,
                        executor=executor, store=store, progress=progress)
     finally:
         if own:

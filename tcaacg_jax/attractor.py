@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from equinox.internal import unvmap_any
 
-from .gait import PERIODS, fixed_point
+from .gait import PERIODS, fixed_point, walk_tail
 from .poincare import DEFAULT_CONFIG, _step
 from .solver import SolverConfig
 from .status import Status
@@ -83,34 +83,6 @@ def _orbit_attractor(ok, status, period, q, eigenvalues, residual, infos, first)
     )
 
 
-def _walk(q, params, n_steps, config, keep: int):
-    """Up to ``n_steps`` (traced) steps from q, stopping at the first failure; under vmap the
-    loop ends when every walker has finished, so falls cost little. Returns the last ``keep``
-    states ``(keep, 3)`` (oldest first; the last row is the last good state), the StepInfo of
-    the first ``keep`` steps (rows past the last step are zero) and the status (OK, or the
-    failure's)."""
-    info_shape = jax.eval_shape(lambda q: _step(q, params, config)[1], q)
-    infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
-
-    def cond(c):
-        i, _, _, _, status = c
-        return (i < n_steps) & (status == Status.OK)
-
-    def body(c):
-        i, q, states, infos, _ = c
-        q_next, info, _ = _step(q, params, config)
-        ok = info.status == Status.OK
-        q = jnp.where(ok, q_next, q)
-        states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)
-        infos = jax.tree_util.tree_map(lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info)
-        return i + 1, q, states, infos, info.status.astype(jnp.int32)
-
-    q = jnp.asarray(q, jnp.float64)
-    start = (0, q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
-    _, _, states, infos, status = jax.lax.while_loop(cond, body, start)
-    return states, infos, status
-
-
 def attractor(
     q0,
     params,
@@ -161,7 +133,7 @@ def _stable_period_one(newton, params, config) -> Attractor:
 
 def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
     """Walk from ``start``, detect the period the walk settles to, and refine that orbit."""
-    tail, _, walk_status = _walk(start, params, n_iter, config, 2 * MAX_PERIOD + 1)  # q_{n-16} .. q_n
+    tail, _, walk_status = walk_tail(start, params, n_iter, config, 2 * MAX_PERIOD + 1)  # q_{n-16} .. q_n
     walked = walk_status == Status.OK
     errors = jnp.stack([jnp.max(jnp.abs(tail[-period:] - tail[-2 * period : -period])) for period in PERIODS])
     settled = errors <= detect_tol
@@ -178,7 +150,7 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
         chord = product - jnp.eye(3)
 
         def residual(q):
-            states, step_infos, status = _walk(q, params, safe_period, config, MAX_PERIOD)
+            states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
             return states[-1] - q, states, step_infos, status
 
         def polish(_, q):
@@ -276,4 +248,68 @@ def attractors_batch(
             n_iter, detect_tol, tol, newton_steps, config,
         )
         store(result, block, out)
+    return jax.tree_util.tree_map(jnp.asarray, result)
+
+
+@eqx.filter_jit
+def _track_batch(qs, p_src, p_tgt, period, config):
+    from .continuation import track
+
+    def one(q, a, b):
+        c = track(q, a, b, period, config)
+        eigenvalues = jnp.linalg.eigvals(c.jacobian[:, :3] + jnp.eye(3))
+        first = jnp.argmin(c.orbit[:, 0])
+        # An orbit that has collapsed onto half its period is left to the walks, which report
+        # it with the period (and the eigenvalues of DG^P) it has.
+        collapsed = (period > 1) and jnp.max(jnp.abs(c.orbit[period // 2] - c.orbit[0])) < 1e-7
+        ok = c.converged & (jnp.max(jnp.abs(eigenvalues)) < 1) & ~collapsed
+        status = jnp.where(ok, Status.OK, Status.APERIODIC)
+        found = _orbit_attractor(ok, status, jnp.asarray(period), c.orbit[first], eigenvalues, c.residual, c.infos, first)
+        return c.converged, c.x[:3], found
+
+    return jax.vmap(one)(qs, p_src, p_tgt)
+
+
+def continued_attractors(
+    qs, periods, p_src, p_tgt, n_iter: int = 120, config: SolverConfig = DEFAULT_CONFIG, sub_batch: int = 32
+) -> Attractor:
+    """The attractor at each walker of ``p_tgt`` (batch shape (n,)), continued from the solved
+    neighbour ``p_src`` whose period-``periods[i]`` orbit passes through ``qs[i]``.
+
+    1. The neighbour's orbit is followed to the target by ``continuation.track`` (adaptive
+       sub-steps in the parameter, Newton on G^P at each): where it arrives stable, that is
+       the attractor (the same branch, so a gait is never lost to a jump).
+    2. Elsewhere (the orbit lost stability on the way, e.g. in a period-doubling band, or it
+       could not be followed: a fold, a failure boundary) ``attractors_batch`` runs from the
+       tracked state where tracking arrived, else from the neighbour's state: Newton for
+       period 1, then the walks from either side of it that settle to the new attractor
+       (period 2P past a doubling) — a failed start is never used.
+    Vmapped in blocks of ``sub_batch`` per period, as ``attractors_batch``."""
+    qs = np.asarray(qs, np.float64)
+    periods = np.asarray(periods)
+    n = len(qs)
+    result, starts = None, qs.copy()
+    for period in np.unique(periods):
+        index = np.flatnonzero(periods == period)
+        for block in range(0, len(index), sub_batch):
+            rows = index[block : block + sub_batch]
+            padded = np.concatenate([rows, np.repeat(rows[:1], sub_batch - len(rows))])
+            take = lambda x: x[padded]  # noqa: E731
+            arrived, q_end, found = _track_batch(
+                jnp.asarray(qs[padded]), jax.tree_util.tree_map(take, p_src), jax.tree_util.tree_map(take, p_tgt),
+                int(period), config,
+            )
+            if result is None:
+                result = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), found)
+            for name in Attractor.__dataclass_fields__:
+                getattr(result, name)[rows] = np.asarray(getattr(found, name))[: len(rows)]
+            arrived = np.asarray(arrived)[: len(rows)]
+            starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
+    rest = np.flatnonzero(result.status != Status.OK)
+    if len(rest):
+        take = lambda x: x[rest]  # noqa: E731
+        walked = attractors_batch(jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config,
+                                  sub_batch=sub_batch)
+        for name in Attractor.__dataclass_fields__:
+            getattr(result, name)[rest] = np.asarray(getattr(walked, name))
     return jax.tree_util.tree_map(jnp.asarray, result)

@@ -34,7 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .atlas import FIELDS
-from .attractor import MAX_PERIOD, _walk
+from .attractor import MAX_PERIOD
+from .gait import walk_tail
 from .figures import stable_mask
 from .params import Params
 from .poincare import DEFAULT_CONFIG, _step
@@ -85,9 +86,9 @@ def perturbations(half_width=DEFAULT_HALF_WIDTH, n: int = DEFAULT_N) -> np.ndarr
 
 
 def _orbit(q_star, period, params, config):
-    """The P orbit points of ``q*`` as ``MAX_PERIOD`` rows (P - 1 steps of ``attractor._walk``;
+    """The P orbit points of ``q*`` as ``MAX_PERIOD`` rows (P - 1 steps of ``gait.walk_tail``;
     the rows before the first hold ``q*`` again)."""
-    states, _, _ = _walk(q_star, params, jnp.maximum(period, 1) - 1, config, MAX_PERIOD)
+    states, _, _ = walk_tail(q_star, params, jnp.maximum(period, 1) - 1, config, MAX_PERIOD)
     return states
 
 

@@ -43,16 +43,24 @@ class FixedPoint(eqx.Module):
     status: jax.Array
 
 
-def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
-    """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
+def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
+    """P steps of the map from q: ``(G^P(q), status, states, infos)``; status is the first
+    failure's (or OK), ``states`` the P states q, G(q), ..., G^{P-1}(q) (shape (P, 3)) and
+    ``infos`` the P steps' ``StepInfo`` (fields of shape (P,))."""
 
     def one(carry, _):
         q, status = carry
         q_next, info, _ = _step(q, params, config)
         status = jnp.where(status == Status.OK, info.status, status)
-        return (q_next, status), None
+        return (q_next, status), (q, info)
 
-    (q_p, status), _ = jax.lax.scan(one, (q, jnp.asarray(Status.OK, jnp.int32)), length=period)
+    (q_p, status), (states, infos) = jax.lax.scan(one, (q, jnp.asarray(Status.OK, jnp.int32)), length=period)
+    return q_p, status, states, infos
+
+
+def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
+    """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
+    q_p, status, _, _ = orbit_steps(q, params, period, config)
     return q_p, status
 
 
@@ -123,12 +131,40 @@ def _blank(q):
     return (jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q)
 
 
+def walk_tail(q, params, n_steps, config, keep: int):
+    """Up to ``n_steps`` (traced) steps from q, stopping at the first failure; under vmap the
+    loop ends when every walker has finished, so falls cost little. Returns the last ``keep``
+    states ``(keep, 3)`` (oldest first; the last row is the last good state), the StepInfo of
+    the first ``keep`` steps (rows past the last step are zero) and the status (OK, or the
+    failure's)."""
+    info_shape = jax.eval_shape(lambda q: _step(q, params, config)[1], q)
+    infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
+
+    def cond(c):
+        i, _, _, _, status = c
+        return (i < n_steps) & (status == Status.OK)
+
+    def body(c):
+        i, q, states, infos, _ = c
+        q_next, info, _ = _step(q, params, config)
+        ok = info.status == Status.OK
+        q = jnp.where(ok, q_next, q)
+        states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)
+        infos = jax.tree_util.tree_map(lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info)
+        return i + 1, q, states, infos, info.status.astype(jnp.int32)
+
+    q = jnp.asarray(q, jnp.float64)
+    start = (0, q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
+    _, _, states, infos, status = jax.lax.while_loop(cond, body, start)
+    return states, infos, status
+
+
 _fixed_point_jit = eqx.filter_jit(fixed_point)
 _fixed_points_batch = eqx.filter_jit(
     lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
 )
 _walks_batch = eqx.filter_jit(
-    lambda qs, params, n, config: jax.vmap(lambda q: simulate(q, params, n, config))(qs)
+    lambda qs, params, n, config: jax.vmap(lambda q: walk_tail(q, params, n, config, 2 * PERIODS[-1] + 1))(qs)
 )
 
 
@@ -245,8 +281,10 @@ def find_gait(
         return describe(qs[-1], params, period, config, search="settled from the start state")
 
     starts = coarse_starts(params, grid)
-    walks, winfos = _walks_batch(jnp.asarray(starts), params, n_steps, config)
-    walks, last = np.asarray(walks), np.asarray(winfos.status[:, -1])
+    # Walks that stop at their first failure (and all together once every one has failed);
+    # the last 17 states decide the period, the first steps' statuses who walked.
+    walks, winfos, last = _walks_batch(jnp.asarray(starts), params, n_steps, config)
+    walks, last = np.asarray(walks), np.asarray(last)
     periods = np.array([settled_period(w, tol) if s == Status.OK else 0 for w, s in zip(walks, last)])
     for period in PERIODS:
         hits = np.nonzero(periods == period)[0]
@@ -255,7 +293,7 @@ def find_gait(
             if gait.status == "ok":
                 return gait
 
-    walked = np.asarray(winfos.status[:, 2]) == Status.OK
+    walked = np.all(np.asarray(winfos.status[:, :3]) == Status.OK, axis=1)  # rows after a failure stay zero
     if walked.any():
         fps = _fixed_points_batch(jnp.asarray(starts[walked]), params, 1, config)
         good = np.asarray(fps.converged) & (np.asarray(fps.max_abs_eig) < 1)

@@ -183,3 +183,61 @@ def plot_fronts(models: dict, points: dict | None = None, path=None):
         fig.savefig(path, dpi=150)
         plt.close(fig)
     return fig
+
+
+EVENT_MARKERS = {
+    "fold": ("s", "fold"),
+    "period_doubling": ("o", "PD"),
+    "neimark_sacker": ("D", "NS"),
+    "pushoff_class": ("^", "class"),
+    "boundary": ("X", "boundary"),
+    "merge": ("P", "merge"),
+}
+
+
+def plot_bifurcation(cont, path=None, labels: bool = True):
+    """A bifurcation diagram of a ``continuation.Continuation``: speed and max |eigenvalue|
+    of every branch against the parameter, stable parts solid and unstable ones dashed, each
+    period in its own colour (the paper's S_P colours), the located events marked (and
+    labelled with their type). Returns the figure."""
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True, constrained_layout=True)
+    shown = set()
+    for branch in cont.branches:
+        if not branch.points:
+            continue
+        x = branch.values()
+        colour = PERIOD_COLOURS.get(branch.period, "k")
+        stable = np.array([pt.stable for pt in branch.points])
+        for ax, y in zip(axes, ([pt.speed for pt in branch.points], [pt.max_abs_eig for pt in branch.points])):
+            y = np.asarray(y)
+            for flag, style in ((True, "-"), (False, "--")):
+                # Each piece includes its neighbours' ends so stable and unstable pieces join.
+                keep = stable == flag
+                keep = keep | np.r_[keep[1:], False] | np.r_[False, keep[:-1]]
+                ax.plot(x, np.where(keep, y, np.nan), style, color=colour, lw=1.6)
+        label = f"period {branch.period}"
+        if label not in shown:
+            axes[0].plot([], [], "-", color=colour, label=label)
+            shown.add(label)
+    for event in cont.events:
+        if event.point is None:
+            continue
+        marker, text = EVENT_MARKERS[event.type]
+        for ax, y in zip(axes, (event.point.speed, event.point.max_abs_eig)):
+            ax.plot(event.value, y, marker, mfc="white", mec="k", ms=6, zorder=5)
+            if labels:
+                ax.annotate(text, (event.value, y), xytext=(3, 4), textcoords="offset points", fontsize=7)
+    axes[0].plot([], [], "k-", label="stable")
+    axes[0].plot([], [], "k--", label="unstable")
+    axes[1].axhline(1.0, color="0.5", lw=0.8)
+    axes[0].set_ylabel(METRIC_LABELS["speed"])
+    axes[1].set_ylabel("max |eigenvalue|")
+    axes[1].set_xlabel(cont.parameter)
+    axes[0].legend(fontsize=8, loc="best")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"gait branches along {cont.parameter}", fontsize=10)
+    if path is not None:
+        fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return fig

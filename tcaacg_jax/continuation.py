@@ -1,0 +1,657 @@
+"""Continuation of gaits: branches of period-P fixed points in one parameter, their
+bifurcations, and branch switching at period doublings.
+
+A period-P gait at the parameter value lambda is a zero of
+
+    F(q, mu) = G^P(q; p(mu)) - q,      p(mu) = p_from + mu (p_to - p_from),   x = (q, mu) in R^4,
+
+with ``mu`` in [0, 1] running along the straight line from ``p_from`` to ``p_to`` in parameter
+space (one field for a branch: lambda = A + mu (B - A)). The solutions form curves in R^4.
+
+**Pseudo-arclength continuation.** From a point x_k with unit tangent t_k (the null vector of
+the 3 x 4 Jacobian ``DF = [D_qG^P - I, dG^P/dmu]``, by forward-mode autodiff through the map,
+events included), the predictor is ``x_k + h t_k`` and Newton corrects it on
+
+    F(x) = 0,    t_k . (x - x_k - h t_k) = 0        (4 equations, 4 unknowns),
+
+so the branch is followed through folds (where it turns back in mu). The next tangent solves
+``[DF; t_k] t = e_4`` (normalised), which keeps its orientation. The step h grows by 1.5 after a
+correction in at most 3 Newton iterations and halves after a failed one, down to a floor.
+
+**Test functions** on the branch, with ``A = D_qG^P`` (3 x 3, one eigenvalue structurally zero:
+the swing leg's velocity is forgotten at every impact, so the live eigenvalues are the other
+two, mu_1 and mu_2):
+
+    fold (eigenvalue +1):                 psi_F  = det(A - I)      = -(mu_1 - 1)(mu_2 - 1)
+    period doubling (eigenvalue -1):      psi_PD = det(A + I)      =  (mu_1 + 1)(mu_2 + 1)
+    Neimark-Sacker (|mu_1,2| = 1, complex): psi_NS = det(adj(A) - I) = -(mu_1 mu_2 - 1)
+
+``adj(A)`` has the eigenvalues mu_i mu_j (i < j) — for a 3 x 3 matrix it is the bialternate
+product's analogue —, and the structural zero makes two of them zero, so psi_NS vanishes
+exactly where mu_1 mu_2 = 1; it is an NS point when the pair is complex there (a real pair
+with mu_1 mu_2 = 1 is a neutral saddle and is not reported). The non-smooth events of this
+model are a change of the pushoff class (R1/R2/R3, any step of the orbit) and the failure
+boundary where one step of the orbit starts to fail (its ``Status``). On a branch that came
+from a period doubling, ``sigma = w . (G^{P/2}(q) - q)`` (w: the previous point's direction of
+``G^{P/2}(q) - q``) changes sign where the branch merges back into the period-P/2 branch.
+
+**Location.** Between two branch points with a sign change (or a class change, or a failure
+after the last good point) the event is found on the arc ``s -> correct(x_k + s t_k)``, s in
+[0, h]: by the Illinois (safeguarded false position) method on the test function, by
+bisection for the non-smooth events, until the bracket is below ``ptol`` in mu (default 1e-11,
+so 1e-11 (B - A) in the parameter).
+
+**Branch switching.** At a period doubling with -1 eigenvector v of A, the period-2P branch
+leaves the period-P one as a pitchfork of G^{2P}: its first point is the correction of
+``(q* + h v, mu*)`` on the plane ``v . (q - q*) = h`` (which the period-P branch crosses far
+away), and it is continued like any branch. Cascades 1 -> 2 -> 4 -> 8 are followed up to
+``max_period``.
+
+Everything is host-side Python driving two small jitted programs per period (the corrector and
+nothing else), so one branch costs a few map-Jacobian evaluations per point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .gait import orbit_steps
+from .poincare import DEFAULT_CONFIG, StepInfo
+from .sensitivity import PARAMETER_FIELDS
+from .solver import SolverConfig
+from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
+
+EVENT_TYPES = ("fold", "period_doubling", "neimark_sacker", "pushoff_class", "boundary", "merge")
+
+
+class Correction(eqx.Module):
+    """A corrected point (batched under vmap).
+
+    x: (q, mu), shape (4,); residual: ``max |G^P(q) - q|`` (inf where a step fails);
+    converged: residual <= tol and every step walked; iterations: Newton steps;
+    jacobian: ``DF`` (3 x 4); status: the first failing step's Status (OK when it walks);
+    orbit: the P liftoff states q, G(q), ..., G^{P-1}(q), shape (P, 3);
+    infos: the P steps' ``StepInfo`` (fields of shape (P,))."""
+
+    x: jax.Array
+    residual: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
+    jacobian: jax.Array
+    status: jax.Array
+    orbit: jax.Array
+    infos: StepInfo
+
+
+def params_at(p_from, p_to, mu):
+    """``p_from + mu (p_to - p_from)``, field by field (fields equal in both stay exact)."""
+    return jax.tree_util.tree_map(lambda a, b: a + mu * (b - a), p_from, p_to)
+
+
+def _evaluate(x, p_from, p_to, period, config):
+    def f(x):
+        q_p, status, states, infos = orbit_steps(x[:3], params_at(p_from, p_to, x[3]), period, config)
+        return q_p - x[:3], (q_p - x[:3], status, states, infos)
+
+    jac, (res, status, states, infos) = jax.jacfwd(f, has_aux=True)(x)
+    norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
+    return res, jac, status, states, infos, norm
+
+
+def correct(x_pred, tangent, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG,
+            tol: float = 1e-10, max_iter: int = 8) -> Correction:
+    """Newton on ``[F(x); tangent . (x - x_pred)] = 0`` from ``x_pred`` (pseudo-arclength
+    corrector; ``tangent = e_4`` fixes mu, natural-parameter Newton). Pure, jit/vmap-able.
+
+    Stops at residual <= tol, after ``max_iter`` iterations, when a step of the orbit fails,
+    or when the residual grows tenfold (divergence)."""
+
+    def cond(c):
+        it, x, res, jac, status, states, infos, norm, best = c
+        return (it < max_iter) & (norm > tol) & (status == Status.OK) & (norm < 10 * best)
+
+    def body(c):
+        it, x, res, jac, status, states, infos, norm, best = c
+        system = jnp.concatenate([jac, tangent[None]], axis=0)
+        rhs = -jnp.concatenate([res, (tangent @ (x - x_pred))[None]])
+        dx = jnp.linalg.solve(system, rhs)
+        x = x + jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+        return (it + 1, x) + _evaluate(x, p_from, p_to, period, config) + (jnp.minimum(best, norm),)
+
+    x_pred = jnp.asarray(x_pred, jnp.float64)
+    start = (0, x_pred) + _evaluate(x_pred, p_from, p_to, period, config)
+    it, x, res, jac, status, states, infos, norm, _ = jax.lax.while_loop(cond, body, start + (start[-1],))
+    return Correction(
+        x=x,
+        residual=norm,
+        converged=(norm <= tol) & (status == Status.OK),
+        iterations=it,
+        jacobian=jac,
+        status=status,
+        orbit=states,
+        infos=infos,
+    )
+
+
+_correct_jit = eqx.filter_jit(correct)
+
+
+def track(q, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG, tol: float = 1e-10,
+          max_iter: int = 8, quick: int = 5, first_step: float = 0.5, min_step: float = 1 / 256,
+          max_tries: int = 24) -> Correction:
+    """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
+    ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
+    (``correct`` with tangent e_4) from a secant predictor, doubled after a quick correction
+    (<= ``quick`` iterations) and halved after a failed or slow one, down to ``min_step``.
+    Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
+    mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
+    be followed: a fold, a failure boundary or a non-smooth switch lies in between). Pure,
+    jit/vmap-able (``period`` and the settings static)."""
+    e4 = jnp.eye(4, dtype=jnp.float64)[3]
+    q = jnp.asarray(q, jnp.float64)
+    blank = jax.tree_util.tree_map(
+        lambda sd: jnp.zeros(sd.shape, sd.dtype),
+        jax.eval_shape(lambda: correct(jnp.zeros(4), e4, p_from, p_to, period, config, tol, max_iter)),
+    )
+
+    def cond(c):
+        mu, dmu, q, q_prev, mu_prev, tries, done, last = c
+        return ~done & (tries < max_tries)
+
+    def body(c):
+        mu, dmu, q, q_prev, mu_prev, tries, done, last = c
+        target = jnp.minimum(mu + dmu, 1.0)
+        secant = (q - q_prev) / jnp.where(mu > mu_prev, mu - mu_prev, 1.0)
+        pred = jnp.where(mu > mu_prev, q + secant * (target - mu), q)
+        new = correct(jnp.concatenate([pred, target[None]]), e4, p_from, p_to, period, config, tol, max_iter)
+        ok = new.converged & (new.iterations <= quick)
+        arrived = ok & (target >= 1.0)
+        dmu_next = jnp.where(ok, 2 * dmu, dmu / 2)
+        last = jax.tree_util.tree_map(lambda a, b: jnp.where(arrived, a, b), new, last)
+        return (
+            jnp.where(ok, target, mu),
+            dmu_next,
+            jnp.where(ok, new.x[:3], q),
+            jnp.where(ok, q, q_prev),
+            jnp.where(ok, mu, mu_prev),
+            tries + 1,
+            arrived | (dmu_next < min_step),
+            last,
+        )
+
+    zero = jnp.zeros((), jnp.float64)
+    start = (zero, jnp.asarray(first_step, jnp.float64), q, q, zero, 0, jnp.asarray(False), blank)
+    mu, _, q, _, _, _, _, last = jax.lax.while_loop(cond, body, start)
+    arrived = last.converged
+    return eqx.tree_at(lambda c: c.x, last, jnp.where(arrived, last.x, jnp.concatenate([q, mu[None]])))
+
+
+def tangent_at(jacobian, previous) -> np.ndarray:
+    """The unit null vector of the 3 x 4 ``jacobian`` with ``t . previous > 0``."""
+    system = np.vstack([np.asarray(jacobian), np.asarray(previous)])
+    t = np.linalg.solve(system, np.array([0.0, 0.0, 0.0, 1.0]))
+    return t / np.linalg.norm(t)
+
+
+def adjugate(a: np.ndarray) -> np.ndarray:
+    """The adjugate of a 3 x 3 matrix (transposed cofactors; defined for singular ``a``)."""
+    cof = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            minor = np.delete(np.delete(a, i, axis=0), j, axis=1)
+            cof[i, j] = (-1) ** (i + j) * np.linalg.det(minor)
+    return cof.T
+
+
+def test_functions(jacobian) -> dict:
+    """``psi_F, psi_PD, psi_NS`` (module docstring) from ``DF`` (3 x 4)."""
+    a = np.asarray(jacobian)[:, :3] + np.eye(3)
+    return {
+        "fold": float(np.linalg.det(a - np.eye(3))),
+        "period_doubling": float(np.linalg.det(a + np.eye(3))),
+        "neimark_sacker": float(np.linalg.det(adjugate(a) - np.eye(3))),
+    }
+
+
+@dataclass
+class BranchPoint:
+    """One point of a branch: the parameter ``value``, the period-P fixed point ``q`` (the
+    continued orbit point), the eigenvalues of DG^P, the orbit's averages and classes."""
+
+    value: float
+    mu: float
+    q: np.ndarray
+    period: int
+    eigenvalues: np.ndarray
+    speed: float
+    mcot: float
+    pushoff_class: tuple
+    jacobian: np.ndarray = field(repr=False)
+    orbit: np.ndarray = field(repr=False)
+
+    @property
+    def max_abs_eig(self) -> float:
+        return float(np.max(np.abs(self.eigenvalues)))
+
+    @property
+    def stable(self) -> bool:
+        return self.max_abs_eig < 1
+
+    def as_dict(self) -> dict:
+        return {
+            "value": self.value,
+            "fixed_point": [float(v) for v in self.q],
+            "period": self.period,
+            "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
+            "max_abs_eig": self.max_abs_eig,
+            "stable": self.stable,
+            "speed": self.speed,
+            "mcot": self.mcot,
+            "pushoff_class": "/".join(PUSHOFF_CLASS_NAMES[c] for c in self.pushoff_class),
+        }
+
+
+@dataclass
+class Event:
+    """A located event: ``type`` (``EVENT_TYPES``), the parameter ``value``, the branch
+    ``point`` there and a ``detail`` line."""
+
+    type: str
+    value: float
+    point: BranchPoint | None
+    detail: str
+    branch: int = 0
+
+    def as_dict(self) -> dict:
+        return {
+            "type": self.type,
+            "value": self.value,
+            "fixed_point": None if self.point is None else [float(v) for v in self.point.q],
+            "eigenvalues": None if self.point is None else [[float(e.real), float(e.imag)] for e in self.point.eigenvalues],
+            "period": None if self.point is None else self.point.period,
+            "branch": self.branch,
+            "detail": self.detail,
+        }
+
+
+@dataclass
+class Branch:
+    """A followed branch of period-``period`` gaits; ``end`` says why it stopped
+    (``reason``: ``range_end``, ``boundary``, ``merge``, ``not_smooth``, ``max_points``,
+    ``closed``, ``no_start``; ``value``; ``detail``); ``parent``: the index of the branch it
+    was switched from (None for the first)."""
+
+    period: int
+    points: list
+    events: list
+    end: dict
+    parent: int | None = None
+
+    def values(self) -> np.ndarray:
+        return np.array([pt.value for pt in self.points])
+
+
+@dataclass
+class Continuation:
+    """The result of ``continue_branch``: every branch followed, in order of discovery."""
+
+    parameter: str
+    start: float
+    stop: float
+    branches: list
+
+    @property
+    def events(self) -> list:
+        return [e for b in self.branches for e in b.events]
+
+    def as_dict(self) -> dict:
+        return {
+            "parameter": self.parameter,
+            "from": self.start,
+            "to": self.stop,
+            "branch": [dict(pt.as_dict(), branch=i) for i, b in enumerate(self.branches) for pt in b.points],
+            "events": [e.as_dict() for e in self.events],
+            "end": self.branches[0].end if self.branches else {"reason": "no_start"},
+            "branches": [
+                {"index": i, "period": b.period, "parent": b.parent, "points": len(b.points), "end": b.end}
+                for i, b in enumerate(self.branches)
+            ],
+        }
+
+
+@dataclass(frozen=True)
+class ContinuationSettings:
+    """Step control and tolerances of ``continue_branch`` (mu is the fraction of the range).
+
+    h0, h_min, h_max: first, smallest and largest step (arclength in (q, mu));
+    grow: factor after a quick correction (<= ``quick`` Newton iterations); tol: Newton
+    residual; max_iter: Newton iterations per correction; ptol: event location in mu;
+    max_turn: smallest cosine between successive tangents (a sharper turn is refused: the
+    step may have jumped to another branch); max_points: per branch; max_period: deepest
+    period of a cascade followed by branch switching; switch_h: first step of a switched
+    branch along the -1 eigenvector."""
+
+    h0: float = 0.02
+    h_min: float = 1e-6
+    h_max: float = 0.05
+    grow: float = 1.5
+    quick: int = 3
+    tol: float = 1e-10
+    max_iter: int = 8
+    ptol: float = 1e-11
+    max_turn: float = 0.9
+    max_points: int = 2000
+    max_period: int = 8
+    switch_h: float = 2e-3
+
+
+class _Tracer:
+    """Follows branches between ``p_from`` (mu = 0) and ``p_to`` (mu = 1)."""
+
+    def __init__(self, field_name, start, stop, base, config, settings):
+        self.field = field_name
+        self.start, self.stop = float(start), float(stop)
+        self.p_from = base.replace(**{field_name: self.start})
+        self.p_to = base.replace(**{field_name: self.stop})
+        self.config, self.s = config, settings
+
+    def value(self, mu) -> float:
+        return self.start + float(mu) * (self.stop - self.start)
+
+    def correct(self, x_pred, tangent, period) -> Correction:
+        out = _correct_jit(jnp.asarray(x_pred), jnp.asarray(tangent, jnp.float64), self.p_from, self.p_to, period,
+                           self.config, self.s.tol, self.s.max_iter)
+        return jax.tree_util.tree_map(np.asarray, out)
+
+    def point(self, c: Correction, period) -> BranchPoint:
+        a = c.jacobian[:, :3] + np.eye(3)
+        return BranchPoint(
+            value=self.value(c.x[3]), mu=float(c.x[3]), q=c.x[:3].copy(), period=period,
+            eigenvalues=np.linalg.eigvals(a), speed=float(np.mean(c.infos.speed)), mcot=float(np.mean(c.infos.mcot)),
+            pushoff_class=tuple(int(k) for k in c.infos.pushoff_class), jacobian=c.jacobian, orbit=c.orbit,
+        )
+
+    # -- event location on the arc s -> correct(x + s t) ------------------------------------
+
+    def _on_arc(self, x, t, s, period):
+        c = self.correct(x + s * t, t, period)
+        return c if bool(c.converged) else None
+
+    def _locate_root(self, x, t, h, period, fn, f0, f1):
+        """Illinois on ``fn(correction)`` over s in [0, h] (f0, f1 its values at the ends)."""
+        a, b, fa, fb, side, best = 0.0, h, f0, f1, 0, None
+        for _ in range(80):
+            s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+            if not (min(a, b) < s < max(a, b)):
+                s = 0.5 * (a + b)
+            c = self._on_arc(x, t, s, period)
+            if c is None:  # the arc failed inside the bracket: bisect instead
+                s = 0.5 * (a + b)
+                c = self._on_arc(x, t, s, period)
+                if c is None:
+                    return best
+            fs, best = fn(c), c
+            if np.sign(fs) == np.sign(fb):
+                b, fb = s, fs
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+            else:
+                a, fa = b, fb
+                b, fb = s, fs
+                if side == 1:
+                    fa *= 0.5
+                side = 1
+            if abs(b - a) * abs(t[3]) <= self.s.ptol or fs == 0:
+                return best
+        return best
+
+    def _bisect(self, x, t, h, period, same):
+        """The last corrected point on the arc before ``same(correction)`` turns False (or the
+        correction fails): bisection over s in [0, h]; returns (good, bad-or-None)."""
+        a, b, good, bad = 0.0, h, None, None
+        for _ in range(80):
+            if abs(b - a) * max(abs(t[3]), 1e-3) <= self.s.ptol:
+                break
+            s = 0.5 * (a + b)
+            c = self.correct(x + s * t, t, period)
+            if bool(c.converged) and same(c):
+                a, good = s, c
+            else:
+                b, bad = s, c
+        return good, bad
+
+    # -- one branch --------------------------------------------------------------------------
+
+    def follow(self, first: Correction, tangent, period, index, half=None, merges=()) -> Branch:
+        """Continue from the corrected point ``first`` along ``tangent``. ``half``: for a
+        switched branch, the period P/2 whose branch it may merge back into at one of the
+        period doublings ``merges`` (events of that branch)."""
+        s = self.s
+        c, t, h = first, np.asarray(tangent, np.float64), s.h0
+        pt = self.point(c, period)
+        points, events = [pt], []
+        psi = test_functions(c.jacobian)
+        sigma_dir = self._halves(c, half)
+        end = None
+        while end is None:
+            if len(points) >= s.max_points:
+                end = {"reason": "max_points", "value": pt.value, "detail": f"{s.max_points} points"}
+                break
+            x = c.x
+            new = self.correct(x + h * t, t, period)
+            ok = bool(new.converged)
+            if ok:
+                t_new = tangent_at(new.jacobian, t)
+                ok = float(t_new @ t) >= s.max_turn
+            if not ok:
+                failed = int(new.status) != Status.OK
+                if failed or h <= s.h_min:
+                    good, bad = self._bisect(x, t, h, period, lambda _: True)
+                    last = good if good is not None else c
+                    status = int(bad.status) if bad is not None else int(new.status)
+                    if status != Status.OK:
+                        where = self.value(last.x[3])
+                        detail = f"one step of the period-{period} orbit turns {STATUS_NAMES[status]}"
+                        last_pt = self.point(last, period)
+                        if good is not None:
+                            points.append(last_pt)
+                        events.append(Event("boundary", where, last_pt, detail, index))
+                        end = {"reason": "boundary", "value": where, "status": STATUS_NAMES[status], "detail": detail}
+                    elif h <= s.h_min:
+                        where = self.value(c.x[3])
+                        end = {"reason": "not_smooth", "value": where,
+                               "detail": f"no correction with steps down to {s.h_min:g} (a non-smooth switch)"}
+                    else:
+                        h /= 2
+                    continue
+                h /= 2
+                continue
+            new_pt = self.point(new, period)
+            new_psi = test_functions(new.jacobian)
+            new_sigma = self._halves(new, half)
+            # Back on the period-P/2 branch (sigma ~ 0, or sigma reversed: the step passed the
+            # period doubling where the two meet): the branch ends at that doubling.
+            if sigma_dir is not None and (np.linalg.norm(self._sigma(new, half)) < 1e-6
+                                          or float(self._sigma(new, half) @ sigma_dir) < 0):
+                nearest = min(merges, key=lambda e: abs(e.value - new_pt.value), default=None)
+                lo, hi = sorted((pt.value, new_pt.value))
+                if nearest is not None and lo - 1e-3 * abs(hi - lo) <= nearest.value <= hi + 1e-3 * abs(hi - lo):
+                    detail = f"merges into the period-{half} branch at its period doubling"
+                    events.append(Event("merge", nearest.value, nearest.point, detail, index))
+                    end = {"reason": "merge", "value": nearest.value, "detail": detail}
+                    break
+            events += self._events_between(c, new, x, t, h, period, psi, new_psi, index)
+            c, t, pt, psi, sigma_dir = new, t_new, new_pt, new_psi, new_sigma
+            points.append(pt)
+            mu = float(c.x[3])
+            if mu > 1 or mu < 0:
+                end_mu = 1.0 if mu > 1 else 0.0
+                last = self.correct(np.concatenate([c.x[:3], [end_mu]]), np.eye(4)[3], period)
+                points.pop()
+                if bool(last.converged):
+                    points.append(self.point(last, period))
+                events[:] = [e for e in events if 0 <= self._mu(e.value) <= 1]
+                end = {"reason": "range_end", "value": self.value(end_mu), "detail": "the end of the range"}
+                break
+            if len(points) > 10 and np.linalg.norm(c.x - np.r_[points[0].q, points[0].mu]) < h / 2:
+                end = {"reason": "closed", "value": pt.value, "detail": "the branch closed on itself"}
+                break
+            h = min(h * s.grow, s.h_max) if int(new.iterations) <= s.quick else h
+        return Branch(period=period, points=points, events=events, end=end)
+
+    def _mu(self, value):
+        return (value - self.start) / (self.stop - self.start)
+
+    def _sigma(self, c: Correction, half):
+        return c.orbit[half] - c.orbit[0]
+
+    def _halves(self, c: Correction, half):
+        if half is None:
+            return None
+        d = self._sigma(c, half)
+        return d / max(np.linalg.norm(d), 1e-300)
+
+    def _events_between(self, c, new, x, t, h, period, psi, new_psi, index) -> list:
+        out = []
+        for kind in ("fold", "period_doubling", "neimark_sacker"):
+            if np.sign(psi[kind]) == np.sign(new_psi[kind]) or psi[kind] == 0:
+                continue
+            at = self._locate_root(x, t, h, period, lambda cc, k=kind: test_functions(cc.jacobian)[k],
+                                   psi[kind], new_psi[kind])
+            if at is None:
+                continue
+            ept = self.point(at, period)
+            live = ept.eigenvalues[np.argsort(np.abs(ept.eigenvalues))[1:]]
+            if kind == "neimark_sacker" and np.all(np.abs(live.imag) < 1e-9):
+                continue  # a neutral saddle (real pair with product 1)
+            target = {"fold": 1.0, "period_doubling": -1.0}.get(kind)
+            if target is not None:
+                err = float(np.min(np.abs(ept.eigenvalues - target)))
+                detail = f"eigenvalue {target:+g} (to {err:.1e})"
+            else:
+                err = float(np.max(np.abs(np.abs(live) - 1)))
+                angle = float(np.max(np.abs(np.angle(live))))
+                detail = f"complex pair on the unit circle (|mu| - 1 = {err:.1e}), angle {angle:.4f} rad"
+            out.append(Event(kind, ept.value, ept, detail, index))
+        if c.infos.pushoff_class.tolist() != new.infos.pushoff_class.tolist():
+            before = tuple(int(k) for k in c.infos.pushoff_class)
+            good, bad = self._bisect(x, t, h, period, lambda cc: tuple(int(k) for k in cc.infos.pushoff_class) == before)
+            at = good if good is not None else c
+            ept = self.point(at, period)
+            after = (new if bad is None or not bool(bad.converged) else bad).infos.pushoff_class
+            names = "/".join(PUSHOFF_CLASS_NAMES[k] for k in before), "/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in after)
+            out.append(Event("pushoff_class", ept.value, ept, f"pushoff class {names[0]} -> {names[1]}", index))
+        return sorted(out, key=lambda e: abs(self._mu(e.value) - float(c.x[3])))
+
+    def switch(self, event: Event) -> tuple[Correction, np.ndarray] | None:
+        """The first point and tangent of the period-2P branch at a period doubling."""
+        pt, period = event.point, event.point.period
+        values, vectors = np.linalg.eig(pt.jacobian[:, :3] + np.eye(3))
+        v = np.real(vectors[:, np.argmin(np.abs(values + 1))])
+        t2 = np.concatenate([v / np.linalg.norm(v), [0.0]])
+        # The step leaves along t2 with the period-P branch's own tangent t1 projected out: the
+        # plane w . (x - x* - h w) = 0 then meets the period-P branch only far away (through
+        # its curvature), and the period-2P branch at amplitude ~ h.
+        t1 = tangent_at(pt.jacobian, np.eye(4)[3])
+        w = t2 - (t2 @ t1) * t1
+        if np.linalg.norm(w) < 1e-6:
+            return None
+        w /= np.linalg.norm(w)
+        x0 = np.concatenate([pt.q, [pt.mu]])
+        for h in (self.s.switch_h, -self.s.switch_h, self.s.switch_h / 4, 4 * self.s.switch_h):
+            c = self.correct(x0 + h * w, w, 2 * period)
+            if bool(c.converged) and np.linalg.norm(c.orbit[period] - c.orbit[0]) > 0.1 * abs(h):
+                return c, tangent_at(c.jacobian, np.sign(h) * w)
+        return None
+
+
+def continue_branch(
+    params,
+    field: str,
+    stop: float,
+    q0=None,
+    period: int = 1,
+    start: float | None = None,
+    switch: bool = True,
+    config: SolverConfig = DEFAULT_CONFIG,
+    settings: ContinuationSettings = ContinuationSettings(),
+) -> Continuation:
+    """Follow the period-``period`` gait of ``params`` in the field ``field`` from ``start``
+    (default: ``params``'s value) to ``stop``, with its bifurcations located and (``switch``)
+    the period-doubled branches followed; see the module docstring.
+
+    Args:
+        params: one walker (scalar ``Params``).
+        field: a float field of ``Params`` (``m_b, l, g, b, k, r0, trig, slope, energy``).
+        stop, start: the range of the field.
+        q0: a liftoff state near the period-P fixed point at ``start``; default: the gait
+            ``find_gait`` finds there (its period then replaces ``period``).
+    Returns a ``Continuation``: ``branches[0]`` the first branch, then the switched ones.
+    Raises ValueError for a bad field, range or start (before any long computation)."""
+    from .gait import find_gait
+
+    if field not in PARAMETER_FIELDS:
+        raise ValueError(f"field must be one of {PARAMETER_FIELDS}, got {field!r}")
+    if params.shape != ():
+        raise ValueError(f"continue_branch takes one walker, got params of batch shape {params.shape}")
+    start = float(getattr(params, field)) if start is None else float(start)
+    stop = float(stop)
+    if not (np.isfinite(start) and np.isfinite(stop)) or start == stop:
+        raise ValueError(f"the range of {field} must be two different finite numbers, got {start} to {stop}")
+    params.replace(**{field: start}), params.replace(**{field: stop})  # checks both ends
+    if period not in (1, 2, 4, 8):
+        raise ValueError(f"period must be 1, 2, 4 or 8, got {period}")
+    tracer = _Tracer(field, start, stop, params, config, settings)
+    p_start = params.replace(**{field: start})
+    if q0 is None:
+        gait = find_gait(p_start, config=config)
+        if gait.status != "ok":
+            return Continuation(field, start, stop, [Branch(period, [], [], {"reason": "no_start", "value": start,
+                                                                              "detail": gait.search})])
+        q0, period = np.asarray(gait.fixed_point), gait.period
+    q0 = np.asarray(q0, np.float64)
+    if q0.shape != (3,) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"q0 must be 3 finite numbers [theta_s', theta_n, theta_n'], got {q0}")
+    e4 = np.eye(4)[3]
+    first = tracer.correct(np.concatenate([q0, [0.0]]), e4, period)
+    if not bool(first.converged):
+        reason = STATUS_NAMES[int(first.status)]
+        return Continuation(field, start, stop, [Branch(period, [], [], {
+            "reason": "no_start", "value": start,
+            "detail": f"Newton on G^{period} from q0 did not converge (residual {float(first.residual):.1e}, {reason})"})])
+    branches = [tracer.follow(first, tangent_at(first.jacobian, e4), period, 0)]
+    if switch:
+        queue = [0]
+        while queue:
+            i = queue.pop(0)
+            b = branches[i]
+            if 2 * b.period > settings.max_period:
+                continue
+            for event in b.events:
+                if event.type != "period_doubling":
+                    continue
+                if any(other.parent == i and _near(other, event, tracer) for other in branches):
+                    continue  # this doubling is the end of an already switched branch
+                sw = tracer.switch(event)
+                if sw is None:
+                    event.detail += "; no period-doubled branch found"
+                    continue
+                doublings = [e for e in b.events if e.type == "period_doubling" and e is not event]
+                branches.append(tracer.follow(sw[0], sw[1], 2 * b.period, len(branches), half=b.period,
+                                              merges=doublings))
+                branches[-1].parent = i
+                queue.append(len(branches) - 1)
+    return Continuation(field, start, stop, branches)
+
+
+def _near(branch: Branch, event: Event, tracer) -> bool:
+    """Whether ``branch`` (switched from a period doubling) ends by merging at ``event``."""
+    tol = 1e-6 * abs(tracer.stop - tracer.start)
+    return branch.end.get("reason") == "merge" and abs(branch.end["value"] - event.value) <= tol
+
