@@ -2,19 +2,252 @@
 
 import argparse
 import json
+import math
 import os
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 
 def _enable_compilation_cache():
-    # Equinox's runtime checks are host callbacks, which JAX cannot cache; as NaNs they can.
-    os.environ.setdefault("EQX_ON_ERROR", "nan")
+    """JAX's persistent compilation cache for the command line, with Equinox's runtime checks as NaNs.
+
+    Equinox's checks (``eqx.error_if``) are host callbacks, which that cache cannot hold; as NaNs
+    it can. Equinox reads ``EQX_ON_ERROR`` once, when it is imported, and importing this module
+    has imported it already; so the value goes both into the environment (for worker processes,
+    which import Equinox afresh) and into the module variable Equinox reads whenever a check is
+    traced. A value the user set in the environment wins; Python users of the library, who do not
+    run this, keep Equinox's default."""
+    import equinox._errors
+
+    equinox._errors.EQX_ON_ERROR = os.environ.setdefault("EQX_ON_ERROR", "nan")
     import jax
 
     cache = Path(os.environ.get("TCAACG_CACHE", Path.home() / ".cache" / "tcaacg_jax" / "jax"))
     jax.config.update("jax_compilation_cache_dir", str(cache))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+# ----- checking what the user gave, before any computation ------------------------------------------
+# Every mistake is a ``CliError``: one line ``tcaacg: error: FLAG-OR-PATH: what is wrong`` and exit
+# status 2. The argparse types below reject bad values while the command line is parsed; the
+# ``check_*`` functions check paths at the start of a command; ``save_output`` writes a result so
+# that a failure at the end keeps it.
+
+
+class CliError(Exception):
+    """A user's mistake: ``subject`` (the flag or path) and what is wrong with it."""
+
+    def __init__(self, subject, problem):
+        super().__init__(f"{subject}: {problem}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are ``CliError`` (one line naming the flag) rather than usage
+    text and ``SystemExit``, so that ``main`` reports every mistake the same way."""
+
+    def error(self, message):
+        for pattern, problem in (
+            (r"argument (\S+): (.*)", None),
+            (r"the following arguments are required: (.*)()", "required"),
+            (r"unrecognized arguments: (.*)()", "unrecognized argument"),
+        ):
+            match = re.fullmatch(pattern, message, re.DOTALL)
+            if match:
+                raise CliError(match[1], problem or match[2])
+        raise CliError(self.prog, message)
+
+
+def finite_float(text):
+    """A finite number (argparse type): text, NaN and inf are mistakes."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive_int(text):
+    """A whole number >= 1 (argparse type), for counts: workers, chunk sizes, iterations, steps."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def parse_state(text):
+    """A liftoff state ``thetadot_s,theta_n,thetadot_n`` (argparse type for ``--q0``): a tuple of three
+    finite numbers. Whether it lies on the Poincare section depends on the parameters: ``check_q0``."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(
+            f"expected 3 comma-separated numbers thetadot_s,theta_n,thetadot_n, got {text!r}"
+        )
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected 3 finite numbers thetadot_s,theta_n,thetadot_n, got {text!r}")
+    return values
+
+
+def check_q0(q0, params, flag="--q0"):
+    """The state ``q0`` (from ``parse_state``, or None) as an array, checked against the walker ``params``
+    (``poincare.check_state``: on the Poincare section)."""
+    if q0 is None:
+        return None
+    import numpy as np
+
+    from .poincare import check_state
+
+    try:
+        check_state(np.asarray(q0), params)
+    except ValueError as err:
+        raise CliError(flag, str(err)) from None
+    return np.asarray(q0)
+
+
+def _probe(flag, folder):
+    """Raise CliError unless a new file can be made in ``folder`` (tried: permissions, read-only file
+    systems and quotas all show)."""
+    try:
+        fd, name = tempfile.mkstemp(dir=folder, prefix=".tcaacg-probe-")
+    except OSError as err:
+        raise CliError(flag, f"cannot write in folder {folder} ({err.strerror})") from None
+    os.close(fd)
+    os.unlink(name)
+
+
+def check_output_path(flag, path):
+    """Raise CliError unless a file can be written at ``path``: its folder exists and takes new files,
+    and ``path`` is neither a folder nor a file that cannot be overwritten. Returns ``Path(path)``."""
+    target = Path(path)
+    try:
+        if not str(path):
+            raise CliError(flag, "empty file name")
+        if target.is_dir():
+            raise CliError(flag, f"{path} is a folder; expected a file name")
+        folder = target.parent
+        if not folder.exists():
+            raise CliError(flag, f"folder {folder} does not exist")
+        if not folder.is_dir():
+            raise CliError(flag, f"{folder} is not a folder")
+        if target.exists() and not os.access(target, os.W_OK):
+            raise CliError(flag, f"{path} exists and is not writable")
+    except OSError as err:
+        raise CliError(flag, f"{path}: {err.strerror}") from None
+    _probe(flag, folder)
+    return target
+
+
+def check_figure_path(flag, path):
+    """``check_output_path`` for a figure, whose suffix must also be a format matplotlib writes."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    target = check_output_path(flag, path)
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = target.suffix.lower()[1:]
+    if suffix and suffix not in formats:
+        raise CliError(flag, f"matplotlib writes no .{suffix} files; use one of .{', .'.join(sorted(formats))}")
+    return target
+
+
+def check_folder(flag, path):
+    """Raise CliError unless ``path`` is a writable folder or one that can be created (its nearest
+    existing ancestor is a writable folder). Returns ``Path(path)``."""
+    folder = Path(path)
+    try:
+        if not str(path):
+            raise CliError(flag, "empty folder name")
+        existing = folder
+        while not existing.exists():
+            existing = existing.parent
+        if not existing.is_dir():
+            raise CliError(flag, f"{existing} is a file, not a folder")
+    except OSError as err:
+        raise CliError(flag, f"{path}: {err.strerror}") from None
+    _probe(flag, existing)
+    return folder
+
+
+def check_input_file(flag, path):
+    """Raise CliError unless ``path`` is a file that can be read. Returns ``Path(path)``."""
+    source = Path(path)
+    try:
+        if not source.exists():
+            raise CliError(flag, f"{path} does not exist")
+        if not source.is_file():
+            raise CliError(flag, f"{path} is not a file")
+        with open(source, "rb") as f:
+            f.read(1)
+    except OSError as err:
+        raise CliError(flag, f"cannot read {path} ({err.strerror})") from None
+    return source
+
+
+NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"\x89HDF\r\n\x1a\n")  # netCDF classic, 64-bit offset, netCDF-4
+
+
+def load_atlas(flag, path):
+    """The atlas dataset in the netCDF file ``path`` (written by ``tcaacg atlas``), or CliError naming
+    what is wrong: missing, unreadable, not netCDF, not an atlas."""
+    source = check_input_file(flag, path)
+    with open(source, "rb") as f:
+        head = f.read(8)
+    if not head.startswith(NETCDF_MAGIC):
+        raise CliError(flag, f"{path} is not a netCDF file")
+    import xarray as xr
+
+    try:
+        ds = xr.load_dataset(source)
+    except (OSError, ValueError, RuntimeError) as err:
+        raise CliError(flag, f"cannot read {path} as netCDF ({err})") from None
+    if "status" not in ds or ds["status"].ndim not in (1, 2):
+        raise CliError(flag, f"{path} is not an atlas written by tcaacg atlas (no 1-D or 2-D status variable)")
+    return ds
+
+
+def save_output(flag, path, write, note=""):
+    """Write a result with ``write(file_name)`` to ``path`` so that a failure keeps it.
+
+    The result goes to a temporary file beside ``path`` (same suffix, so writers that go by it
+    work), which is renamed onto ``path`` once complete: ``path`` never holds half a file. If that
+    fails (disk full, the folder gone), the result is written to the system's temporary folder and
+    CliError says where (``note`` is added to the message, e.g. what else was kept)."""
+    target = Path(path)
+    try:
+        _write_beside(target, write)
+        return
+    except (OSError, RuntimeError) as err:
+        first = f"{type(err).__name__}: {err}"
+    try:
+        fd, name = tempfile.mkstemp(prefix=f"{target.stem}-", suffix=target.suffix)
+        os.close(fd)
+        write(name)
+    except (OSError, RuntimeError) as err:
+        where = tempfile.gettempdir()
+        raise CliError(flag, f"could not write {path} ({first}), nor a copy in {where} ({err}){note}") from None
+    raise CliError(flag, f"could not write {path} ({first}); the result is in {name}{note}")
+
+
+def _write_beside(target, write):
+    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}-", suffix=target.suffix)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        write(name)
+        os.chmod(name, 0o666 & ~umask)  # mkstemp makes it private; the result gets the usual mode
+        os.replace(name, target)
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
 
 
 PARAM_FLAGS = {
@@ -32,24 +265,34 @@ PARAM_FLAGS = {
 
 
 def _add_param_flags(parser, ranges=False):
-    kind = _value_or_range if ranges else float
+    kind = _value_or_range if ranges else finite_float
     for flag, (_, text) in PARAM_FLAGS.items():
-        parser.add_argument(flag, type=kind, default=None, help=text + (" or a range start:stop:count" if ranges else ""))
+        extra = " or a range start:stop:count (start < stop)" if ranges else ""
+        parser.add_argument(flag, type=kind, default=None, help=text + extra)
     parser.add_argument("--mode", choices=["spring", "impulsive", "passive"], default="spring", help="pushoff mode")
 
 
 def _value_or_range(text):
-    """A number, or ``start:stop:count`` for ``count`` evenly spaced values."""
+    """A finite number, or ``start:stop:count`` for ``count`` evenly spaced values (argparse type).
+
+    An axis runs upwards: ``count >= 2`` needs ``start < stop``, and ``count == 1`` (a one-point
+    axis) needs ``start == stop``; anything else is taken for a typing mistake."""
     parts = text.split(":")
     if len(parts) == 1:
-        return float(text)
+        return finite_float(text)
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected a number or start:stop:count, got {text!r}")
     import numpy as np
 
-    start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
-    if count < 1:
-        raise argparse.ArgumentTypeError(f"count must be >= 1 in {text!r}")
+    try:
+        start, stop = finite_float(parts[0]), finite_float(parts[1])
+        count = positive_int(parts[2])
+    except argparse.ArgumentTypeError as err:
+        raise argparse.ArgumentTypeError(f"in the range {text!r} (start:stop:count): {err}") from None
+    if count == 1 and start != stop:
+        raise argparse.ArgumentTypeError(f"a one-point range needs start == stop, got {text!r}; or give one number")
+    if count > 1 and not start < stop:
+        raise argparse.ArgumentTypeError(f"a range of {count} points needs start < stop, got {text!r}")
     return np.linspace(start, stop, count)
 
 
@@ -59,9 +302,19 @@ def _param_values(args):
 
 
 def _params(args):
+    return checked_params(args.mode, _param_values(args))
+
+
+def checked_params(mode, values):
+    """``Params(mode=mode, **values)``, a value out of range reported as a CliError naming its flag."""
     from .params import Params
 
-    return Params(mode=args.mode, **_param_values(args))
+    try:
+        return Params(mode=mode, **values)
+    except ValueError as err:
+        match = re.match(r"parameter (\w+) ", str(err))
+        flags = {field: flag for flag, (field, _) in PARAM_FLAGS.items()}
+        raise CliError(flags.get(match and match[1], "parameters"), str(err)) from None
 
 
 def _walk(args):
@@ -70,8 +323,10 @@ def _walk(args):
     from .gait import find_gait
     from .simulate import stride
 
+    if args.plot:
+        check_figure_path("--plot", args.plot)
     params = _params(args)
-    q0 = None if args.q0 is None else np.array([float(x) for x in args.q0.split(",")])
+    q0 = check_q0(args.q0, params)
     gait = find_gait(params, q0=q0, n_steps=args.steps, grid=args.grid)
     out = gait.as_dict()
     if args.json:
@@ -86,7 +341,7 @@ def _walk(args):
 
             s = stride(np.array(gait.fixed_point), params)
             title = f"k={float(params.k):g} N/m, r0={float(params.r0):g} m, trig={float(params.trig):g} rad ({gait.pushoff_class})"
-            plot_stride(s, title=title, path=args.plot)
+            save_output("--plot", args.plot, lambda name: plot_stride(s, title=title, path=name))
             if not args.json:
                 print(f"stride plot written to {args.plot}")
     return 0 if gait.status == "ok" else 1
@@ -115,31 +370,40 @@ def _atlas(args):
 
     from .atlas import sweep
 
+    check_output_path("--output", args.output)
+    if args.store is not None:
+        check_folder("--store", args.store)
     values = _param_values(args)
     axes = {k: v for k, v in values.items() if np.ndim(v) == 1}
+    if len(axes) > 2:
+        flags = ", ".join(flag for flag, (field, _) in PARAM_FLAGS.items() if field in axes)
+        raise CliError(flags, "an atlas sweeps one or two parameters; give the others as single numbers")
     if not axes:
         axes = {k: _value_or_range(v) for k, v in DEFAULT_ATLAS.items()}
     scalars = {k: v for k, v in values.items() if k not in axes}
+    grid = np.meshgrid(*axes.values(), indexing="ij")
+    checked_params(args.mode, {**scalars, **{k: g.ravel() for k, g in zip(axes, grid)}})
     ds = sweep(axes, scalars, mode=args.mode, workers=args.workers, store=args.store, n_iter=args.iter,
                chunk_size=args.chunk, log=lambda line: print(line, file=sys.stderr))
-    ds.to_netcdf(args.output)
+    kept = "" if args.store is None else f"; the chunks are kept in --store {args.store}: a rerun resumes from them"
+    save_output("--output", args.output, ds.to_netcdf, note=kept)
     ok = int(np.sum(ds["status"].values == 0))
     print(f"{ok} of {ds['status'].size} points walk; written to {args.output}")
     return 0
 
 
 def _plot(args):
-    import xarray as xr
-
     from .figures import fig3_samples, paper_points
     from .plotting import plot_atlas, plot_metric
 
-    ds = xr.load_dataset(args.atlas)
+    ds = load_atlas("atlas", args.atlas)
+    check_figure_path("--output", args.output)
     if args.metric is None:
-        plot_atlas(ds, samples=() if args.no_insets else fig3_samples(ds), path=args.output)
+        samples = () if args.no_insets else fig3_samples(ds)
+        save_output("--output", args.output, lambda name: plot_atlas(ds, samples=samples, path=name))
     else:
         points = paper_points(ds) if ds["status"].dims == ("r0", "trig") else {}
-        plot_metric(ds, args.metric, points, path=args.output)
+        save_output("--output", args.output, lambda name: plot_metric(ds, args.metric, points, path=name))
         for name, (r0, trig, speed, mcot) in points.items():
             print(f"{name}: r0 {r0:g} m, trig {trig:g} rad: speed {speed:.4f} m/s, mCoT {mcot:.4f}")
     print(f"figure written to {args.output}")
@@ -149,11 +413,33 @@ def _plot(args):
 def _figures(args):
     from .paper_figures import make_figures
 
+    check_folder("--out", args.out)
     given = {name: getattr(args, f"atlas_{name}") for name in ("k100", "k300", "impulsive", "basins_k100")}
+    for name, path in given.items():
+        if path:
+            load_atlas(f"--atlas-{name.replace('_', '-')}", path)
     numbers = make_figures(args.out, args.resolution, {k: v for k, v in given.items() if v}, workers=args.workers,
                            log=lambda line: print(line, file=sys.stderr))
     print(json.dumps(numbers, indent=2))
     return 0
+
+
+def _parse_bounds(text, fields):
+    """``--bounds NAME=LO:HI[,NAME=LO:HI...]`` as ``{name: (lo, hi)}``: known fields, finite, lo < hi."""
+    bounds = {}
+    for item in filter(None, text.split(",")):
+        name, _, values = item.partition("=")
+        lo, _, hi = values.partition(":")
+        try:
+            low, high = finite_float(lo), finite_float(hi)
+        except argparse.ArgumentTypeError:
+            raise CliError("--bounds", f"expected NAME=LO:HI[,...] with finite numbers, got {item!r}") from None
+        if name.strip() not in fields:
+            raise CliError("--bounds", f"{name.strip()!r} is not one of {', '.join(fields)}")
+        if not low < high:
+            raise CliError("--bounds", f"expected LO < HI, got {item!r}")
+        bounds[name.strip()] = (low, high)
+    return bounds
 
 
 def _optimise(args):
@@ -162,32 +448,32 @@ def _optimise(args):
     from .gait import find_gait
     from .optimise import OptimiseSettings, OptStatus, optimise
 
-    vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
-    fields = {field for field, _ in PARAM_FLAGS.values()}
-    if not vary or not set(vary) <= fields:
-        raise ValueError(f"--vary takes Params fields from {sorted(fields)}, got {args.vary!r}")
-    if (args.objective == "speed" and args.min_speed is not None) or (args.objective == "mcot" and args.max_mcot is not None):
-        raise ValueError("--max-mcot goes with --objective speed, --min-speed with --objective mcot")
+    vary = tuple(v.strip() for v in args.vary.split(","))
+    fields = [field for field, _ in PARAM_FLAGS.values()]
+    if not all(vary) or not set(vary) <= set(fields) or len(set(vary)) != len(vary):
+        raise CliError("--vary", f"expected distinct comma-separated fields of {', '.join(fields)}, got {args.vary!r}")
+    if args.objective == "mcot" and args.max_mcot is not None:
+        raise CliError("--max-mcot", "goes with --objective speed; with --objective mcot bound the speed: --min-speed")
+    if args.objective == "speed" and args.min_speed is not None:
+        raise CliError("--min-speed", "goes with --objective mcot; with --objective speed cap the cost with --max-mcot")
+    if args.max_mcot is not None and not args.max_mcot > 0:
+        raise CliError("--max-mcot", f"expected a cost of transport > 0, got {args.max_mcot:g}")
+    if args.min_speed is not None and not args.min_speed >= 0:
+        raise CliError("--min-speed", f"expected a speed >= 0, got {args.min_speed:g}")
+    if not 0 <= args.margin < 1:
+        raise CliError("--margin", f"expected 0 <= margin < 1 (max |eigenvalue| <= 1 - margin), got {args.margin:g}")
     bound = args.max_mcot if args.objective == "speed" else args.min_speed
     if bound is None:
         bound = np.inf if args.objective == "speed" else 0.0
-    bounds = {}
-    for item in filter(None, (args.bounds or "").split(",")):
-        name, _, values = item.partition("=")
-        lo, _, hi = values.partition(":")
-        try:
-            bounds[name.strip()] = (float(lo), float(hi))
-        except ValueError:
-            raise ValueError(f"--bounds takes NAME=LO:HI[,NAME=LO:HI...], got {item!r}") from None
+    bounds = _parse_bounds(args.bounds or "", fields)
     params = _params(args)
-    if args.q0 is None:
+    q0 = check_q0(args.q0, params)
+    if q0 is None:
         gait = find_gait(params)
         if gait.status != "ok" or gait.period != 1:
             print(f"no stable period-1 gait at the start to optimise from ({gait.search}); pass --q0", file=sys.stderr)
             return 1
         q0 = np.array(gait.fixed_point)
-    else:
-        q0 = np.array([float(x) for x in args.q0.split(",")])
     result = optimise(params, q0, args.objective, bound, vary, margin=args.margin, bounds=bounds, settings=OptimiseSettings(max_evals=args.max_evals))
     out = result.as_dicts()[0]
     if args.json:
@@ -206,13 +492,13 @@ def _optimise(args):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="tcaacg", description="The TC-AACG compass-gait walker (JAX).")
+    parser = _Parser(prog="tcaacg", description="The TC-AACG compass-gait walker (JAX).")
     sub = parser.add_subparsers(dest="command", required=True)
     walk = sub.add_parser("walk", help="find the walker's gait and print it")
     _add_param_flags(walk)
-    walk.add_argument("--q0", default=None, help="start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)")
-    walk.add_argument("--steps", type=int, default=150, help="steps to walk before deciding (default 150)")
-    walk.add_argument("--grid", type=int, default=7, help="coarse search: grid^3 starts (default 7)")
+    walk.add_argument("--q0", type=parse_state, default=None, help="start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)")
+    walk.add_argument("--steps", type=positive_int, default=150, help="steps to walk before deciding (default 150)")
+    walk.add_argument("--grid", type=positive_int, default=7, help="coarse search: grid^3 starts (default 7)")
     walk.add_argument("--json", action="store_true", help="print one JSON object")
     walk.add_argument("--plot", default=None, metavar="FILE.png", help="save the stride plot")
     walk.set_defaults(run=_walk)
@@ -220,9 +506,9 @@ def build_parser():
     sweep = sub.add_parser("atlas", help="gaits over a grid of one or two parameters (paper Fig. 3) to a netCDF file")
     _add_param_flags(sweep, ranges=True)
     sweep.add_argument("-o", "--output", default="atlas.nc", help="netCDF file to write (default atlas.nc)")
-    sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: one per core; 1 = in this process)")
-    sweep.add_argument("--chunk", type=int, default=128, help="points per vmapped chunk (default 128)")
-    sweep.add_argument("--iter", type=int, default=120, help="map iterations before deciding the period (default 120)")
+    sweep.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="worker processes (default: one per core; 1 = in this process)")
+    sweep.add_argument("--chunk", type=positive_int, default=128, help="points per vmapped chunk (default 128)")
+    sweep.add_argument("--iter", type=positive_int, default=120, help="map iterations before deciding the period (default 120)")
     sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
     sweep.set_defaults(run=_atlas)
 
@@ -239,7 +525,7 @@ def build_parser():
                       help="atlas grids: small (default, minutes) or paper (0.001 m x 0.01 rad, hours on 2 cores)")
     for name in ("k100", "k300", "impulsive", "basins-k100"):
         figs.add_argument(f"--atlas-{name}", default=None, metavar="FILE.nc", help=f"reuse this saved {name} atlas")
-    figs.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)")
+    figs.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)")
     figs.set_defaults(run=_figures)
 
     opt = sub.add_parser(
@@ -248,26 +534,28 @@ def build_parser():
     )
     _add_param_flags(opt)
     opt.add_argument("--objective", choices=["speed", "mcot"], required=True, help="maximise speed, or minimise mCoT")
-    opt.add_argument("--max-mcot", type=float, default=None, help="mCoT cap for --objective speed (default: none)")
-    opt.add_argument("--min-speed", type=float, default=None, help="least speed [m/s] for --objective mcot (default: none)")
+    opt.add_argument("--max-mcot", type=finite_float, default=None, help="mCoT cap for --objective speed (default: none)")
+    opt.add_argument("--min-speed", type=finite_float, default=None, help="least speed [m/s] for --objective mcot (default: none)")
     opt.add_argument("--vary", default="trig", help="comma-separated fields to optimise, e.g. trig,r0,k (default trig)")
-    opt.add_argument("--margin", type=float, default=0.05, help="stability margin: max |eigenvalue| <= 1 - margin (default 0.05)")
+    opt.add_argument("--margin", type=finite_float, default=0.05, help="stability margin: max |eigenvalue| <= 1 - margin (default 0.05)")
     opt.add_argument("--bounds", default=None, help="box bounds NAME=LO:HI[,...] (defaults: trig=-0.6:0.3, r0=0:0.16, k=20:500)")
-    opt.add_argument("--q0", default=None, help="start fixed point 'thetadot_s,theta_n,thetadot_n' (default: found as in walk)")
-    opt.add_argument("--max-evals", type=int, default=300, help="budget of map-gradient evaluations (default 300)")
+    opt.add_argument("--q0", type=parse_state, default=None, help="start fixed point 'thetadot_s,theta_n,thetadot_n' (default: found as in walk)")
+    opt.add_argument("--max-evals", type=positive_int, default=300, help="budget of map-gradient evaluations (default 300)")
     opt.add_argument("--json", action="store_true", help="print one JSON object")
     opt.set_defaults(run=_optimise)
     return parser
 
 
 def _join_negative_values(argv):
-    """``--trig -0.6:0.3:91`` -> ``--trig=-0.6:0.3:91``: argparse takes a value that starts
-    with '-' for an option unless it is a plain negative number."""
+    """``--trig -0.6:0.3:91`` -> ``--trig=-0.6:0.3:91`` (parameter flags and ``--q0``): argparse
+    takes a value that starts with '-' for an option unless it is a plain negative number (and
+    ``-inf`` is joined too, so that the flag's check can name the mistake)."""
     out, i = [], 0
     while i < len(argv):
         token = argv[i]
         nxt = argv[i + 1] if i + 1 < len(argv) else ""
-        if token in PARAM_FLAGS and nxt[:1] == "-" and nxt[1:2] in set("0123456789."):
+        negative = nxt[:1] == "-" and (nxt[1:2] in set("0123456789.") or nxt[1:4].lower() in ("inf", "nan"))
+        if (token in PARAM_FLAGS or token == "--q0") and negative:
             out.append(f"{token}={nxt}")
             i += 2
         else:
@@ -277,13 +565,16 @@ def _join_negative_values(argv):
 
 
 def main(argv=None):
+    """Run ``tcaacg``; returns the exit status: 0 done, 1 no gait or infeasible, 2 bad input (a flag's
+    value, a path, a parameter out of range) or a result that could not be written where asked,
+    each told in one line on stderr."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser().parse_args(_join_negative_values(argv))
-    _enable_compilation_cache()
     try:
+        args = build_parser().parse_args(_join_negative_values(argv))
+        _enable_compilation_cache()
         return args.run(args)
-    except ValueError as err:
-        print(f"tcaacg: error: {err}", file=sys.stderr)
+    except (CliError, ValueError) as err:
+        print("tcaacg: error: " + " ".join(str(err).split()), file=sys.stderr)
         return 2
 
 
