@@ -33,7 +33,9 @@ evaluation is what the benchmark counts as a map-Jacobian evaluation.
 
 **Pseudo-arclength continuation.** From a point y_k with unit tangent t_k (the null vector of
 DH, oriented by ``[DH; t_{k-1}] t = e_5``), the predictor is ``y_k + h t_k`` and Newton corrects
-it on ``H(y) = 0, t_k . (y - y_k - h t_k) = 0`` (5 x 5). The step h (arclength in y: rad/s,
+it on ``H(y) = 0, t_k . (y - y_k - h t_k) = 0`` (5 x 5) until ``max|F| <= tol`` (1e-10) and
+``|psi| <= psi_tol`` (1e-8; the eigenvalues of D_qG^P carry the integration's noise, about
+1e-8 at the default solver tolerances, so psi cannot be driven lower). The step h (arclength in y: rad/s,
 rad and fractions of the ranges together) grows by ``grow`` after a correction in at most
 ``quick`` iterations, and halves after a failed correction or a tangent that turns by more
 than ``acos(max_turn)``, down to ``h_min``. The curve is followed in both directions from the
@@ -41,8 +43,9 @@ start, each until
 
 - ``range_edge``: it leaves the square (the last point is corrected onto the edge, mu_i fixed);
 - ``boundary``: a step of the orbit fails (its ``Status``) in every correction down to h_min;
-- ``step_floor``: the corrections fail down to h_min with the orbit walking (a non-smooth
-  switch the curve cannot pass, or a degenerate point of the curve);
+- ``step_floor``: the corrections fail down to h_min with the orbit walking: a pushoff-class
+  switch where the map is only piecewise smooth and the bifurcation ends (the detail names the
+  classes on both sides), or a degenerate point of the curve;
 - ``closed``: the curve returns to its start (then the other direction is not followed);
 - ``max_points``.
 
