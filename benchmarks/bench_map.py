@@ -1,10 +1,16 @@
-"""Poincare-map throughput: the jitted, vmapped JAX map against the plain scipy reference
-(tests/reference_scipy.py) at the same tolerance, measured in the same run.
+"""Poincare-map throughput per CPU core: the jitted, batched JAX map (``tc.map_batch``) with the
+default solver (``rk.Dopri8``, unrolled stages) and with ``diffrax.Dopri8`` (the previous default),
+against the plain scipy reference (tests/reference_scipy.py, solve_ivp DOP853) at the same
+tolerance, all measured in the same run on the same points.
 
-    python benchmarks/bench_map.py [--sizes 1,100,1000,10000] [--scipy-points 200]
+    python benchmarks/bench_map.py [--sizes 1,100,1000,10000] [--scipy-points 200] [--core 0]
 
-Points: walkers around the paper's p2 (k 100 +- 10, r0 0.11 +- 0.02, trig -0.25 +- 0.15)
-started near its gait, so batches mix walking and failing steps as sweeps do.
+Points: walkers around the paper's p2 (k 100 +- 10, r0 0.11 +- 0.02, trig -0.25 +- 0.15) started
+near its gait, so batches mix walking and failing steps as sweeps do. One set of max(sizes)
+points is drawn; a batch of n is its first n points, and the scipy rate is taken on the first
+``--scipy-points`` of them (scipy's cost per map does not depend on a batch). The process is
+pinned to one core and XLA to one thread (set before jax is imported), so maps/s are per core.
+Compile times are without the persistent compilation cache.
 """
 
 import argparse
@@ -13,17 +19,33 @@ import sys
 import time
 from pathlib import Path
 
+_parser = argparse.ArgumentParser()
+_parser.add_argument("--sizes", default="1,100,1000,10000")
+_parser.add_argument("--scipy-points", type=int, default=200)
+_parser.add_argument("--core", type=int, default=0, help="the CPU core to pin the process to")
+ARGS = _parser.parse_args()
+os.sched_setaffinity(0, {ARGS.core})
+os.environ["XLA_FLAGS"] = (
+    os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+).strip()
+
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from reference_scipy import reference_step  # noqa: E402
+from reference_scipy import reference_step
 
-import tcaacg_jax as tc  # noqa: E402
+import tcaacg_jax as tc
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
 Q_GAIT = np.array([1.30770182, 0.55011335, 0.75107535])
+BASELINE = "diffrax.Dopri8"
+SOLVERS = {  # the baseline first: each row's speed-up over it is a same-run ratio
+    BASELINE: tc.SolverConfig(solver=diffrax.Dopri8(), rtol=RTOL, atol=ATOL),
+    "rk.Dopri8 (default)": tc.SolverConfig(rtol=RTOL, atol=ATOL),
+}
 
 
 def points(n, seed=0):
@@ -35,51 +57,88 @@ def points(n, seed=0):
     return jnp.asarray(q), p
 
 
-def best_of(f, repeats):
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t)
-    return min(times)
+def timed(f):
+    """(wall, CPU) seconds of ``f()``; on a shared machine the process's CPU time is the cost per core."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    f()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def scipy_rate(q, p, repeats=3):
+    """Maps per (wall, CPU) second of the scipy reference, one point after another (best of
+    ``repeats`` passes over the points), and the statuses."""
+    pds = [
+        {n: float(getattr(p[i], n)) for n in ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")}
+        for i in range(q.shape[0])
+    ]
+    statuses = []
+
+    def run():
+        statuses[:] = [
+            reference_step(np.asarray(q[i]), dict(pd, mode="spring"), rtol=RTOL, atol=ATOL)["status"]
+            for i, pd in enumerate(pds)
+        ]
+
+    runs = [timed(run) for _ in range(repeats)]
+    return q.shape[0] / min(w for w, _ in runs), q.shape[0] / min(c for _, c in runs), statuses
+
+
+def jax_rate(config, q, p):
+    """Maps per (wall, CPU) second of the compiled batched map (best of several runs), (wall, CPU)
+    seconds to trace and compile it, StepInfo."""
+    compiled = []
+    compile_s = timed(lambda: compiled.append(jax.jit(lambda q, p: tc.map_batch(q, p, config)).lower(q, p).compile()))
+    compiled = compiled[0]
+    info = jax.block_until_ready(compiled(q, p))[1]
+    runs = [timed(lambda: jax.block_until_ready(compiled(q, p))) for _ in range(3 if q.shape[0] >= 1000 else 10)]
+    return q.shape[0] / min(w for w, _ in runs), q.shape[0] / min(c for _, c in runs), compile_s, info
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="1,100,1000,10000")
-    ap.add_argument("--scipy-points", type=int, default=200)
-    args = ap.parse_args()
-    config = tc.SolverConfig(rtol=RTOL, atol=ATOL)
-    batched = jax.jit(lambda q, p: tc.map_batch(q, p, config))
-    print("tc.map_batch: vmap over chunks of 128 (lax.map)")
-    print(f"machine: {os.cpu_count()} cores; JAX {jax.__version__} on {jax.devices()[0].platform}; rtol {RTOL} atol {ATOL}")
+    sizes = [int(s) for s in ARGS.sizes.split(",")]
+    k = ARGS.scipy_points
+    q_all, p_all = points(max(sizes + [k]))
+    cores = sorted(os.sched_getaffinity(0))
+    print(f"one core: process pinned to CPU {cores} of {os.cpu_count()}; XLA_FLAGS='{os.environ['XLA_FLAGS']}'")
+    print(
+        f"JAX {jax.__version__} on {jax.devices()[0].platform}; EQX_ON_ERROR={os.environ.get('EQX_ON_ERROR', 'raise')}; "
+        f"rtol {RTOL} atol {ATOL}; tc.map_batch: vmap over chunks of 128 (lax.map)"
+    )
 
-    q, p = points(args.scipy_points, seed=1)
-    t = time.perf_counter()
-    statuses = []
-    for i in range(args.scipy_points):
-        pi = p[i]
-        pd = {n: float(getattr(pi, n)) for n in ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")}
-        statuses.append(reference_step(np.asarray(q[i]), dict(pd, mode="spring"), rtol=RTOL, atol=ATOL)["status"])
-    scipy_rate = args.scipy_points / (time.perf_counter() - t)
-    print(f"scipy reference (solve_ivp DOP853, 1 core): {scipy_rate:8.1f} maps/s over {args.scipy_points} points "
-          f"({statuses.count('ok')} walked)")
+    ref_wall, ref_cpu, ref_status = scipy_rate(q_all[:k], p_all[:k])
+    print(
+        f"scipy reference (solve_ivp DOP853): {ref_cpu:.1f} maps per CPU second ({ref_wall:.1f} per wall second) "
+        f"over the first {k} points ({ref_status.count('ok')} walked); measured again at the end"
+    )
+    for name, config in SOLVERS.items():
+        status = np.asarray(tc.map_batch(q_all[:k], p_all[:k], config)[1].status)
+        same = sum(tc.status_name(int(s)) == r for s, r in zip(status, ref_status))
+        print(f"{name}: status equal to scipy's on {same} of those {k} points")
 
-    for n in (int(s) for s in args.sizes.split(",")):
-        q, p = points(n)
-        t = time.perf_counter()
-        compiled = batched.lower(q, p).compile()
-        compile_s = time.perf_counter() - t
-        run = lambda: jax.block_until_ready(compiled(q, p))  # noqa: E731
-        run()
-        seconds = best_of(run, 3 if n >= 1000 else 10)
-        _, info = compiled(q, p)
-        ok = float(np.mean(np.asarray(info.status) == 0))
-        steps = np.asarray(info.solver_steps)
-        rate = n / seconds
-        print(f"JAX batch {n:6d}: {rate:10.1f} maps/s  ({rate / scipy_rate:6.1f}x scipy)  walked {ok:.0%}  "
-              f"solver steps/map mean {steps.mean():.1f} max {steps.max()}  (lockstep cost {steps.max() / steps.mean():.2f}x)")
-        print(f"JAX compile, batch {n:6d}: {compile_s:.1f} s")
+    print(
+        "\nmaps/s: maps per CPU second of the process (one core; best of several runs; scipy: best of 3 passes),"
+        " and per wall second; compile: CPU (wall) seconds to trace and compile"
+        "\n| batch | solver | maps/s | x scipy | x diffrax.Dopri8 | maps/s (wall) | walked | solver steps/map (mean / max) "
+        "| compile |\n|---|---|---|---|---|---|---|---|---|"
+    )
+    for n in sizes:
+        q, p = q_all[:n], p_all[:n]
+        rates = {}
+        for name, config in SOLVERS.items():
+            wall, rates[name], compile_s, info = jax_rate(config, q, p)
+            steps = np.asarray(info.solver_steps)
+            walked = np.mean(np.asarray(info.status) == 0)
+            print(
+                f"| {n:,} | {name} | {rates[name]:,.0f} | {rates[name] / ref_cpu:.1f}x | "
+                f"{rates[name] / rates[BASELINE]:.2f}x | {wall:,.0f} | {walked:.0%} | {steps.mean():.1f} / {steps.max()} "
+                f"| {compile_s[1]:.1f} s ({compile_s[0]:.1f} s) |",
+                flush=True,
+            )
+    wall, cpu, _ = scipy_rate(q_all[:k], p_all[:k])
+    print(
+        f"scipy reference again: {cpu:.1f} maps per CPU second ({wall:.1f} per wall second); the x scipy column used "
+        f"{ref_cpu:.1f}, so with this figure multiply it by {ref_cpu / cpu:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
+from . import rk
 from .rootfind import Illinois
 
 
@@ -11,8 +12,9 @@ class SolverConfig(eqx.Module):
     """How phases are integrated and events located.
 
     Attributes:
-        solver: a diffrax adaptive solver (default ``Dopri8``: at rtol 1e-10 it takes far
-            fewer steps than Tsit5 on this model).
+        solver: a diffrax adaptive solver (default ``rk.Dopri8``: diffrax's Dopri8 with its
+            stages unrolled, 3-5x cheaper per step and ~2.4x faster per map; at rtol 1e-11
+            Dopri8 takes ~6x fewer steps than Tsit5 or Dopri5 on this model).
         rtol, atol: step-size controller tolerances (default 1e-11, 1e-12: at 1e-10 the
             double-support energy drifts ~1e-9 relative over a stride).
         event_tol: tolerance of the event-time root find (``rootfind.Illinois``) [s]; the
@@ -31,7 +33,7 @@ class SolverConfig(eqx.Module):
             ``jax.grad``, ``jax.jacrev``).
     """
 
-    solver: diffrax.AbstractAdaptiveSolver = eqx.field(static=True, default_factory=diffrax.Dopri8)
+    solver: diffrax.AbstractAdaptiveSolver = eqx.field(static=True, default_factory=rk.Dopri8)
     rtol: float = eqx.field(static=True, default=1e-11)
     atol: float = eqx.field(static=True, default=1e-12)
     event_tol: float = eqx.field(static=True, default=1e-12)
@@ -76,6 +78,10 @@ class SolverConfig(eqx.Module):
             self.solver,
             t0=t0,
             t1=t1,
+            # diffrax's start rule sees the wrapped term inside diffeqsolve and starts at 0.01.
+            # Hairer's rule (~0.027 here) saved 7 % of the steps, but a longer first step can
+            # jump over a guard's excursion just after the event that began the segment (the
+            # guards start near zero): statuses changed on the reference test's random pool.
             dt0=None,
             y0=y0,
             args=args,
