@@ -171,15 +171,29 @@ def main():
     print(f"machine: {os.cpu_count()} cores")
     if args.atlas is None:
         out = ROOT / "benchmarks" / "bench_atlas_k100.nc"
-        cmd = [sys.executable, "-m", "tcaacg_jax.cli", "atlas", "--k", "100", f"--r0={args.r0}", f"--trig={args.trig}",
-               "--workers", str(args.workers), "-o", str(out)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "tcaacg_jax.cli",
+            "atlas",
+            "--k",
+            "100",
+            f"--r0={args.r0}",
+            f"--trig={args.trig}",
+            "--workers",
+            str(args.workers),
+            "-o",
+            str(out),
+        ]
         env = dict(os.environ, TCAACG_CACHE=str(ROOT / "benchmarks" / ".jax_cache_unused"))  # cold: compile included
         t = time.perf_counter()
         subprocess.run(cmd, check=True, env=env)
         wall = time.perf_counter() - t
         ds = xr.load_dataset(out)
-        print(f"atlas {args.r0} x {args.trig}: {ds['status'].size} points in {wall:.0f} s wall on {args.workers} "
-              f"workers, compile included ({ds['status'].size / wall:.1f} points/s)")
+        print(
+            f"atlas {args.r0} x {args.trig}: {ds['status'].size} points in {wall:.0f} s wall on {args.workers} "
+            f"workers, compile included ({ds['status'].size / wall:.1f} points/s)"
+        )
     else:
         ds = xr.load_dataset(args.atlas)
     ok = ds["status"].values == 0
@@ -203,16 +217,22 @@ def main():
         seconds = time.perf_counter() - t
         rates[n] = n / seconds
         statuses = np.asarray(a.status)
-        print(f"JAX attractors_batch {n:4d} points: {rates[n]:7.1f} points/s on 1 process "
-              f"(first call {first:.1f} s: compile {first - seconds:.1f} s); walk {float(np.mean(np.asarray(a.status) == 0)):.0%}")
+        print(
+            f"JAX attractors_batch {n:4d} points: {rates[n]:7.1f} points/s on 1 process "
+            f"(first call {first:.1f} s: compile {first - seconds:.1f} s); walk {float(np.mean(np.asarray(a.status) == 0)):.0%}"
+        )
 
     m = args.scipy_points
     t = time.perf_counter()
-    results = [scipy_attractor(starts[i], dict({f: float(v[i]) for f, v in fields.items()}, mode="spring")) for i in range(m)]
+    results = [
+        scipy_attractor(starts[i], dict({f: float(v[i]) for f, v in fields.items()}, mode="spring")) for i in range(m)
+    ]
     scipy_rate = m / (time.perf_counter() - t)
     same = sum((r[0] == "ok") == (s == 0) for r, s in zip(results, statuses[:m]))
-    print(f"scipy baseline: {scipy_rate:.2f} points/s on 1 core over {m} points "
-          f"({sum(r[0] == 'ok' for r in results)} walk; JAX agrees on walk/no-walk at {same} of {m})")
+    print(
+        f"scipy baseline: {scipy_rate:.2f} points/s on 1 core over {m} points "
+        f"({sum(r[0] == 'ok' for r in results)} walk; JAX agrees on walk/no-walk at {same} of {m})"
+    )
     for n, rate in rates.items():
         print(f"ratio, batch {n}: {rate / scipy_rate:.0f}x scipy per core")
 

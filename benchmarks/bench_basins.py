@@ -74,8 +74,10 @@ def main():
     plot_basins(out, points=points, path=path)
     total = time.perf_counter() - t
     computed = int(np.isfinite(out["basin_dtheta_s"].values).sum())
-    print(f"\nFig. 5 (stride {args.stride}, n = {args.n}): {computed} gaits x {3 * args.n} walks; "
-          f"atlas_basins {basins_time:.0f} s, with plot {total:.0f} s wall ({computed * 3 * args.n / basins_time:.0f} walks/s) -> {path}")
+    print(
+        f"\nFig. 5 (stride {args.stride}, n = {args.n}): {computed} gaits x {3 * args.n} walks; "
+        f"atlas_basins {basins_time:.0f} s, with plot {total:.0f} s wall ({computed * 3 * args.n / basins_time:.0f} walks/s) -> {path}"
+    )
     for name in ("basin_dtheta_s", "basin_theta_n", "basin_dtheta_n"):
         v = out[name].values[np.isfinite(out[name].values)]
         if v.size:

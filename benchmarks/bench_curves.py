@@ -52,8 +52,10 @@ def main():
     line = continue_branch(p, "r0", 0.09, q0=Q_START, switch=False)
     t_line = time.perf_counter() - t
     events = [e for e in line.events if e.type == "period_doubling"]
-    print(f"1-parameter branch r0 0.05..0.09 at trig -0.19: {len(line.branches[0].points)} points, "
-          f"period doublings at r0 = {', '.join(f'{e.value:.6f}' for e in events)} ({t_line:.1f} s, compile included)")
+    print(
+        f"1-parameter branch r0 0.05..0.09 at trig -0.19: {len(line.branches[0].points)} points, "
+        f"period doublings at r0 = {', '.join(f'{e.value:.6f}' for e in events)} ({t_line:.1f} s, compile included)"
+    )
 
     _, t_cold = trace(p, events)
     curves, t_warm = trace(p, events)
@@ -76,25 +78,37 @@ def main():
     print(f"{'':34s} {'points':>7s} {'evals':>7s} {'wall [s]':>9s} {'ms/point':>9s} {'ms/eval':>8s}  ends")
     for c in curves:
         v = c.values()
-        ends = ", ".join(f"{c.ends[d]['reason']} at ({c.ends[d]['values'][0]:.4f}, {c.ends[d]['values'][1]:.3f})"
-                         for d in ("backward", "forward"))
+        ends = ", ".join(
+            f"{c.ends[d]['reason']} at ({c.ends[d]['values'][0]:.4f}, {c.ends[d]['values'][1]:.3f})"
+            for d in ("backward", "forward")
+        )
         name = f"PD curve from r0 = {c.points[c.start].values[0]:.4f}"
-        print(f"{name:34s} {len(c.points):7d} {c.evaluations:7d} {c.seconds:9.2f} "
-              f"{1e3 * c.seconds / len(c.points):9.1f} {1e3 * c.seconds / c.evaluations:8.2f}  {ends}")
-        print(f"{'':34s} r0 {v[:, 0].min():.4f}..{v[:, 0].max():.4f}, trig {v[:, 1].min():.3f}..{v[:, 1].max():.3f}; "
-              f"{len(c.class_switches)} pushoff-class switches passed")
+        print(
+            f"{name:34s} {len(c.points):7d} {c.evaluations:7d} {c.seconds:9.2f} "
+            f"{1e3 * c.seconds / len(c.points):9.1f} {1e3 * c.seconds / c.evaluations:8.2f}  {ends}"
+        )
+        print(
+            f"{'':34s} r0 {v[:, 0].min():.4f}..{v[:, 0].max():.4f}, trig {v[:, 1].min():.3f}..{v[:, 1].max():.3f}; "
+            f"{len(c.class_switches)} pushoff-class switches passed"
+        )
     n_points = sum(len(c.points) for c in curves)
     n_evals = sum(c.evaluations for c in curves)
-    print(f"{'both PD curves (compiled)':34s} {n_points:7d} {n_evals:7d} {t_warm:9.2f} "
-          f"{1e3 * t_warm / n_points:9.1f} {1e3 * t_warm / n_evals:8.2f}")
+    print(
+        f"{'both PD curves (compiled)':34s} {n_points:7d} {n_evals:7d} {t_warm:9.2f} "
+        f"{1e3 * t_warm / n_points:9.1f} {1e3 * t_warm / n_evals:8.2f}"
+    )
     print(f"{'both PD curves, compile included':34s} {'':7s} {'':7s} {t_cold:9.2f}")
-    print(f"{f'attractors_batch, {args.sample} points':34s} {args.sample:7d} {'':7s} {t_atlas:9.2f} "
-          f"{1e3 * per_point:9.1f}  (first call {t_atlas_cold:.1f} s; "
-          f"{int(np.sum(np.asarray(found.status) == 0))} walk)")
+    print(
+        f"{f'attractors_batch, {args.sample} points':34s} {args.sample:7d} {'':7s} {t_atlas:9.2f} "
+        f"{1e3 * per_point:9.1f}  (first call {t_atlas_cold:.1f} s; "
+        f"{int(np.sum(np.asarray(found.status) == 0))} walk)"
+    )
     print(f"{f'atlas {n_r0} x {n_trig}, scaled':34s} {n_r0 * n_trig:7d} {'':7s} {full:9.0f} {1e3 * per_point:9.1f}")
     print()
-    print(f"The PD boundaries cost {t_warm:.1f} s ({t_cold:.0f} s with the compile) against {full:.0f} s for the "
-          f"atlas on one process: {full / t_warm:.0f}x less (compiled).")
+    print(
+        f"The PD boundaries cost {t_warm:.1f} s ({t_cold:.0f} s with the compile) against {full:.0f} s for the "
+        f"atlas on one process: {full / t_warm:.0f}x less (compiled)."
+    )
 
 
 if __name__ == "__main__":

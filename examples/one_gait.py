@@ -21,14 +21,18 @@ def main():
 
     params = tc.Params(k=100.0, r0=0.11, trig=-0.25)
     gait = tc.find_gait(params)  # walk, else coarse search + Newton
-    print(f"{gait.status}: period {gait.period}, q* = {np.round(gait.fixed_point, 8)}, "
-          f"max|eig| = {gait.max_abs_eig:.4f}, speed {gait.speed:.4f} m/s, mCoT {gait.mcot:.4f}")
+    print(
+        f"{gait.status}: period {gait.period}, q* = {np.round(gait.fixed_point, 8)}, "
+        f"max|eig| = {gait.max_abs_eig:.4f}, speed {gait.speed:.4f} m/s, mCoT {gait.mcot:.4f}"
+    )
 
     q = jnp.asarray(gait.fixed_point)
     q_next, info = tc.poincare_map(q, params)
-    print(f"|G(q*) - q*| = {float(jnp.max(jnp.abs(q_next - q))):.2e}; "
-          f"energy in {float(info.energy_in):.6f} J, impact loss {float(info.impact_loss):.6f} J, "
-          f"pushoff class {tc.PUSHOFF_CLASS_NAMES[int(info.pushoff_class)]}")
+    print(
+        f"|G(q*) - q*| = {float(jnp.max(jnp.abs(q_next - q))):.2e}; "
+        f"energy in {float(info.energy_in):.6f} J, impact loss {float(info.impact_loss):.6f} J, "
+        f"pushoff class {tc.PUSHOFF_CLASS_NAMES[int(info.pushoff_class)]}"
+    )
 
     jacobian = jax.jacfwd(lambda q: tc.poincare_map(q, params)[0])(q)
     print("eigenvalues of DG:", np.round(np.linalg.eigvals(np.asarray(jacobian)), 6))

@@ -61,7 +61,13 @@ def problems(part1, front, guesses):
     trig = np.array([where[n][0] for n, _, _ in rows])
     r0 = np.array([where[n][1] for n, _, _ in rows])
     lo, hi = np.array([r[2] for r in rows]).T
-    return tc.Params(trig=trig, r0=r0), np.stack([guesses[n] for n, _, _ in rows]), np.array([b for _, b, _ in rows]), (lo, hi), rows
+    return (
+        tc.Params(trig=trig, r0=r0),
+        np.stack([guesses[n] for n, _, _ in rows]),
+        np.array([b for _, b, _ in rows]),
+        (lo, hi),
+        rows,
+    )
 
 
 def collision_angle(params, q):
@@ -74,15 +80,19 @@ def run(objective, part1, front, guesses):
     start, q0, bound, (lo, hi), rows = problems(part1, front, guesses)
     t = time.perf_counter()
     res = optimise(start, q0, objective, bound, ("trig", "r0"), margin=MARGIN, bounds={"r0": (lo, hi)})
-    print(f"\n{objective}: {len(rows)} problems in {time.perf_counter() - t:.0f} s (compile included), "
-          f"{int(res.evaluations.sum())} map-gradient evaluations in all")
+    print(
+        f"\n{objective}: {len(rows)} problems in {time.perf_counter() - t:.0f} s (compile included), "
+        f"{int(res.evaluations.sum())} map-gradient evaluations in all"
+    )
     return res, rows
 
 
 def describe(res, i):
     m = res.metrics
-    return (f"{OPT_STATUS_NAMES[res.status[i]]:20s} trig {res.theta[i, 0]:+.4f} r0 {res.theta[i, 1]:.4f}  "
-            f"V {m.speed[i]:.4f} mCoT {m.mcot[i]:.5f} lam {m.max_abs_eig[i]:.3f}  evals {res.evaluations[i]}")
+    return (
+        f"{OPT_STATUS_NAMES[res.status[i]]:20s} trig {res.theta[i, 0]:+.4f} r0 {res.theta[i, 1]:.4f}  "
+        f"V {m.speed[i]:.4f} mCoT {m.mcot[i]:.5f} lam {m.max_abs_eig[i]:.3f}  evals {res.evaluations[i]}"
+    )
 
 
 def best_per_bound(res, rows, objective):
@@ -130,37 +140,61 @@ def main():
     cheap, cheap_rows = run("mcot", [0.0, 1.0], SPEEDS, guesses)
 
     print(f"\n1. r0 = {R0} m, over trig from trig = {POOR[0]}:")
-    for res, i, what in ((fast, 0, "fastest"), (fast, 1, "fastest, mCoT <= 0.068"), (cheap, 0, "cheapest"), (cheap, 1, "cheapest, V >= 1")):
+    for res, i, what in (
+        (fast, 0, "fastest"),
+        (fast, 1, "fastest, mCoT <= 0.068"),
+        (cheap, 0, "cheapest"),
+        (cheap, 1, "cheapest, V >= 1"),
+    ):
         print(f"  {what:24s} {describe(res, i)}")
     for res, what in ((fast, "fastest"), (cheap, "cheapest")):
         trig = float(res.theta[0, 0])
         collision = collision_angle(tc.Params(r0=R0, trig=trig), res.metrics.q[0])
-        print(f"  {what}: trigger at theta_s = {-trig:.4f} rad, collision at theta_s^- = {collision:.4f} rad: "
-              f"-trig / theta_s^- = {-trig / collision:.3f} (midpoint: 0.5)")
+        print(
+            f"  {what}: trigger at theta_s = {-trig:.4f} rad, collision at theta_s^- = {collision:.4f} rad: "
+            f"-trig / theta_s^- = {-trig / collision:.3f} (midpoint: 0.5)"
+        )
 
-    fronts = {"speed": (fast, fast_rows, best_per_bound(fast, fast_rows, "speed")),
-              "mcot": (cheap, cheap_rows, best_per_bound(cheap, cheap_rows, "mcot"))}
+    fronts = {
+        "speed": (fast, fast_rows, best_per_bound(fast, fast_rows, "speed")),
+        "mcot": (cheap, cheap_rows, best_per_bound(cheap, cheap_rows, "mcot")),
+    }
     print("\n2. fronts over (trig, r0), each problem:")
     for objective, (res, rows, _) in fronts.items():
         for i, (name, b, _) in enumerate(rows):
             if name != "poor":
-                print(f"  {objective} {'mCoT <=' if objective == 'speed' else 'V >='} {b:<6g} from {name:5s}: {describe(res, i)}")
+                print(
+                    f"  {objective} {'mCoT <=' if objective == 'speed' else 'V >='} {b:<6g} from {name:5s}: {describe(res, i)}"
+                )
     print("  best per bound, with the trigger's place between apex and collision (-trig / theta_s^-):")
     for objective, (res, rows, best) in fronts.items():
         for b, i in best.items():
-            ratio = -res.theta[i, 0] / collision_angle(tc.Params(trig=float(res.theta[i, 0]), r0=float(res.theta[i, 1])), res.metrics.q[i])
-            print(f"  {objective} {'mCoT <=' if objective == 'speed' else 'V >='} {b:<6g}: {describe(res, i)}  ratio {ratio:.3f}")
+            ratio = -res.theta[i, 0] / collision_angle(
+                tc.Params(trig=float(res.theta[i, 0]), r0=float(res.theta[i, 1])), res.metrics.q[i]
+            )
+            print(
+                f"  {objective} {'mCoT <=' if objective == 'speed' else 'V >='} {b:<6g}: {describe(res, i)}  ratio {ratio:.3f}"
+            )
 
     if args.atlas:
         fastest, cheapest, points, cloud = atlas_fronts(args.atlas)
-        print(f"\n3. atlas {args.atlas}: {points} grid points; optimiser: "
-              f"{int(fast.evaluations.sum())} + {int(cheap.evaluations.sum())} map-gradient evaluations")
-        for label, grid, (res, rows, best), key in (("mCoT <=", fastest, fronts["speed"], "speed"), ("V >=", cheapest, fronts["mcot"], "mcot")):
+        print(
+            f"\n3. atlas {args.atlas}: {points} grid points; optimiser: "
+            f"{int(fast.evaluations.sum())} + {int(cheap.evaluations.sum())} map-gradient evaluations"
+        )
+        for label, grid, (res, rows, best), key in (
+            ("mCoT <=", fastest, fronts["speed"], "speed"),
+            ("V >=", cheapest, fronts["mcot"], "mcot"),
+        ):
             for b in grid:
                 g = grid[b]
                 atlas = "none" if g is None else f"trig {g[0]:+.2f} r0 {g[1]:.3f} V {g[2]:.4f} mCoT {g[3]:.5f}"
-                mine = "none" if b not in best else f"trig {res.theta[best[b], 0]:+.4f} r0 {res.theta[best[b], 1]:.4f} " \
+                mine = (
+                    "none"
+                    if b not in best
+                    else f"trig {res.theta[best[b], 0]:+.4f} r0 {res.theta[best[b], 1]:.4f} "
                     f"V {res.metrics.speed[best[b]]:.4f} mCoT {res.metrics.mcot[best[b]]:.5f}"
+                )
                 print(f"  {label} {b:<6g} atlas: {atlas:46s} optimiser: {mine}")
 
     if args.plot:
@@ -172,10 +206,22 @@ def main():
         fig, ax = plt.subplots(figsize=(6, 4.5))
         if args.atlas:
             ax.scatter(cloud[1], cloud[0], s=2, c="0.8", label=f"atlas: stable period-1, lambda <= {1 - MARGIN:g}")
-            ax.step([c for c in CAPS if fastest[c]], [fastest[c][2] for c in CAPS if fastest[c]], where="post", c="0.4", label="atlas front")
+            ax.step(
+                [c for c in CAPS if fastest[c]],
+                [fastest[c][2] for c in CAPS if fastest[c]],
+                where="post",
+                c="0.4",
+                label="atlas front",
+            )
         for (objective, (res, _, best)), marker in zip(fronts.items(), "os"):
             idx = list(best.values())
-            ax.plot(res.metrics.mcot[idx], res.metrics.speed[idx], marker, mfc="none", label=f"optimiser, objective {objective}")
+            ax.plot(
+                res.metrics.mcot[idx],
+                res.metrics.speed[idx],
+                marker,
+                mfc="none",
+                label=f"optimiser, objective {objective}",
+            )
         ax.set_xlabel("mCoT")
         ax.set_ylabel("speed [m/s]")
         ax.legend(fontsize=8)

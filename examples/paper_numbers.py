@@ -1,7 +1,7 @@
 """The paper's numbers from a k = 100 atlas over (r0, trig), as the README's tables.
 
-    tcaacg atlas --k 100 --r0 0:0.16:161 --trig -0.6:0.3:91 -o atlas_k100.nc
-    python examples/paper_numbers.py atlas_k100.nc
+tcaacg atlas --k 100 --r0 0:0.16:161 --trig -0.6:0.3:91 -o atlas_k100.nc
+python examples/paper_numbers.py atlas_k100.nc
 """
 
 import sys
@@ -32,9 +32,15 @@ def main(path):
     print("| quantity | paper | this atlas |")
     print("|---|---|---|")
     print(f"| r0 above which the spring extends in single support | 0.078 m | {n['extension_r0']:.3f} m |")
-    print(f"| largest stable r0 at trig = {n['trig_nearest_-0.19']:.2f} | 0.1435 m | {n['max_stable_r0_at_trig_-0.19']:.3f} m |")
+    print(
+        f"| largest stable r0 at trig = {n['trig_nearest_-0.19']:.2f} | 0.1435 m | {n['max_stable_r0_at_trig_-0.19']:.3f} m |"
+    )
     near = [t for t in sorted(by_trig) if -0.45 <= t <= -0.35]
-    print("| largest stable r0 by trig near -0.4 | jumps | " + ", ".join(f"{t:.2f}: {by_trig[t]:.3f}" for t in near) + " |")
+    print(
+        "| largest stable r0 by trig near -0.4 | jumps | "
+        + ", ".join(f"{t:.2f}: {by_trig[t]:.3f}" for t in near)
+        + " |"
+    )
     print(f"| largest stable r0 with post-collision pushoff, trig < -0.4 | - | {max_post_below:.3f} m |")
     for t in (-0.45, -0.5):
         j = int(np.argmin(np.abs(trig - t)))
@@ -51,8 +57,10 @@ def main(path):
         p1, p2, p3 = points["p1"], points["p2"], points["p3"]
         print()
         print(f"p2 vs p3 speed: {100 * (p2[2] / p3[2] - 1):+.0f} % (paper about +32 %)")
-        print(f"p2 vs p1 mCoT: {100 * (p2[3] / p1[3] - 1):+.0f} % (paper about -35 %); "
-              f"speed: {100 * (p2[2] / p1[2] - 1):+.0f} % (paper about -10 %)")
+        print(
+            f"p2 vs p1 mCoT: {100 * (p2[3] / p1[3] - 1):+.0f} % (paper about -35 %); "
+            f"speed: {100 * (p2[2] / p1[2] - 1):+.0f} % (paper about -10 %)"
+        )
 
 
 if __name__ == "__main__":

@@ -32,8 +32,18 @@ from .store import load_chunk, save_chunk, store_key
 
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
 OUTPUTS = (
-    "status", "period", "q", "max_abs_eig", "residual", "speed", "mcot", "step_length", "step_time", "impact_loss",
-    "energy_in", "pushoff_class",
+    "status",
+    "period",
+    "q",
+    "max_abs_eig",
+    "residual",
+    "speed",
+    "mcot",
+    "step_length",
+    "step_time",
+    "impact_loss",
+    "energy_in",
+    "pushoff_class",
 )
 
 
@@ -46,8 +56,9 @@ class InProcessExecutor(Executor):
         return future
 
 
-def solve_chunk(kind: str, qs: np.ndarray, periods: np.ndarray, sources: dict, fields: dict, mode: str,
-                n_iter: int) -> dict:
+def solve_chunk(
+    kind: str, qs: np.ndarray, periods: np.ndarray, sources: dict, fields: dict, mode: str, n_iter: int
+) -> dict:
     """One chunk of an atlas (top-level, so that worker processes can run it).
 
     ``kind == "continue"``: the attractors at the walkers ``fields`` continued from the
@@ -166,8 +177,9 @@ def atlas(
                 qs, periods = np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64)
             else:
                 qs = np.stack([seeds[ij][0] if starts[ij] is None else result["q"][starts[ij]] for ij in chunk])
-                periods = np.array([seeds[ij][1] if starts[ij] is None else result["period"][starts[ij]]
-                                    for ij in chunk])
+                periods = np.array(
+                    [seeds[ij][1] if starts[ij] is None else result["period"][starts[ij]] for ij in chunk]
+                )
             task = (kind, qs, periods, point_fields(sources), point_fields(chunk), base.mode, n_iter)
             futures.append((chunk, path, None, executor.submit(solve_chunk, *task)))
         for chunk, path, out, future in futures:
@@ -249,11 +261,7 @@ def to_dataset(result: dict, base, axes: dict):
     dims = tuple(axes)
     coords = {name: np.asarray(v, np.float64) for name, v in axes.items()}
     coords["component"] = ["theta_s_dot", "theta_n", "theta_n_dot"]
-    data = {
-        name: (dims, result[name])
-        for name in OUTPUTS + ("attempts", "searched")
-        if name != "q"
-    }
+    data = {name: (dims, result[name]) for name in OUTPUTS + ("attempts", "searched") if name != "q"}
     data["fixed_point"] = (dims + ("component",), result["q"])
     attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
     attrs.update(
@@ -265,8 +273,18 @@ def to_dataset(result: dict, base, axes: dict):
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers: int = 1, store=None,
-          n_iter: int = 120, chunk_size: int = 128, progress=True, log=None, executor: Executor | None = None):
+def sweep(
+    axes: dict,
+    scalars: dict | None = None,
+    mode: str = "spring",
+    workers: int = 1,
+    store=None,
+    n_iter: int = 120,
+    chunk_size: int = 128,
+    progress=True,
+    log=None,
+    executor: Executor | None = None,
+):
     """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
     run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
 
@@ -304,8 +322,17 @@ def sweep(axes: dict, scalars: dict | None = None, mode: str = "spring", workers
     if own:
         executor = process_pool(workers)
     try:
-        result = atlas(base, axes, {seed: (np.asarray(gait.fixed_point), gait.period)}, n_iter=n_iter, chunk_size=chunk_size, workers=workers,
-                       executor=executor, store=store, progress=progress)
+        result = atlas(
+            base,
+            axes,
+            {seed: (np.asarray(gait.fixed_point), gait.period)},
+            n_iter=n_iter,
+            chunk_size=chunk_size,
+            workers=workers,
+            executor=executor,
+            store=store,
+            progress=progress,
+        )
     finally:
         if own:
             executor.shutdown()

@@ -95,7 +95,7 @@ def attractor(
 ) -> Attractor:
     """The attractor near ``q0``: walk, detect the period the walk settles to, refine it.
 
-    Basins are small and stable gaits come with an unstable twin nearby (MODEL.md), so a
+    Basins are small and stable gaits come with an unstable twin nearby (docs/model.md, "Finding gaits"), so a
     neighbouring grid point's gait is a good Newton start but often not inside the basin.
     Newton's period-1 fixed point from ``q0`` (when it converges, else ``q0``) is therefore
     left along its least stable eigenvector both ways (1e-4): from a saddle one side leads to
@@ -244,8 +244,14 @@ def attractors_batch(
     rest = rest[np.argsort(newton.residual[rest], kind="stable")]
     for block, padded, take in blocks(rest):
         out = _leave_batch(
-            jax.tree_util.tree_map(take, newton), qs[padded], jax.tree_util.tree_map(take, params),
-            n_iter, detect_tol, tol, newton_steps, config,
+            jax.tree_util.tree_map(take, newton),
+            qs[padded],
+            jax.tree_util.tree_map(take, params),
+            n_iter,
+            detect_tol,
+            tol,
+            newton_steps,
+            config,
         )
         store(result, block, out)
     return jax.tree_util.tree_map(jnp.asarray, result)
@@ -264,7 +270,9 @@ def _track_batch(qs, p_src, p_tgt, period, config):
         collapsed = (period > 1) and jnp.max(jnp.abs(c.orbit[period // 2] - c.orbit[0])) < 1e-7
         ok = c.converged & (jnp.max(jnp.abs(eigenvalues)) < 1) & ~collapsed
         status = jnp.where(ok, Status.OK, Status.APERIODIC)
-        found = _orbit_attractor(ok, status, jnp.asarray(period), c.orbit[first], eigenvalues, c.residual, c.infos, first)
+        found = _orbit_attractor(
+            ok, status, jnp.asarray(period), c.orbit[first], eigenvalues, c.residual, c.infos, first
+        )
         return c.converged, c.x[:3], found
 
     return jax.vmap(one)(qs, p_src, p_tgt)
@@ -296,8 +304,11 @@ def continued_attractors(
             padded = np.concatenate([rows, np.repeat(rows[:1], sub_batch - len(rows))])
             take = lambda x: x[padded]  # noqa: E731
             arrived, q_end, found = _track_batch(
-                jnp.asarray(qs[padded]), jax.tree_util.tree_map(take, p_src), jax.tree_util.tree_map(take, p_tgt),
-                int(period), config,
+                jnp.asarray(qs[padded]),
+                jax.tree_util.tree_map(take, p_src),
+                jax.tree_util.tree_map(take, p_tgt),
+                int(period),
+                config,
             )
             if result is None:
                 result = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), found)
@@ -308,8 +319,9 @@ def continued_attractors(
     rest = np.flatnonzero(result.status != Status.OK)
     if len(rest):
         take = lambda x: x[rest]  # noqa: E731
-        walked = attractors_batch(jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config,
-                                  sub_batch=sub_batch)
+        walked = attractors_batch(
+            jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config, sub_batch=sub_batch
+        )
         for name in Attractor.__dataclass_fields__:
             getattr(result, name)[rest] = np.asarray(getattr(walked, name))
     return jax.tree_util.tree_map(jnp.asarray, result)

@@ -35,8 +35,8 @@ import numpy as np
 
 from .atlas import FIELDS
 from .attractor import MAX_PERIOD
-from .gait import walk_tail
 from .figures import stable_mask
+from .gait import walk_tail
 from .params import Params
 from .poincare import DEFAULT_CONFIG, _step
 from .solver import SolverConfig
@@ -259,8 +259,16 @@ def basin_slice(
     starts[..., j] += db[None, :]
     batch = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], params)
     codes, _ = _walk_lanes(
-        starts.reshape(-1, 3), np.zeros(n[0] * n[1], int), q_star[None], np.asarray([period], np.int32),
-        batch, n_steps, tol, config, block, progress,
+        starts.reshape(-1, 3),
+        np.zeros(n[0] * n[1], int),
+        q_star[None],
+        np.asarray([period], np.int32),
+        batch,
+        n_steps,
+        tol,
+        config,
+        block,
+        progress,
     )
     return codes.reshape(n), (q_star[i] + da, q_star[j] + db)
 
@@ -299,9 +307,16 @@ def atlas_basins(
     if len(picked):
         index = tuple(picked.T)
         basin = basins_batch(
-            ds["fixed_point"].values[index], ds["period"].values[index],
+            ds["fixed_point"].values[index],
+            ds["period"].values[index],
             Params(mode=ds.attrs.get("mode", "spring"), **fields),
-            half_width, n, n_steps, tol, config, block, progress,
+            half_width,
+            n,
+            n_steps,
+            tol,
+            config,
+            block,
+            progress,
         )
         values[(slice(None),) + index] = basin.scaled.T
     half_width = np.broadcast_to(np.asarray(half_width, np.float64), (3,))

@@ -383,8 +383,16 @@ def _atlas(args):
     scalars = {k: v for k, v in values.items() if k not in axes}
     grid = np.meshgrid(*axes.values(), indexing="ij")
     checked_params(args.mode, {**scalars, **{k: g.ravel() for k, g in zip(axes, grid)}})
-    ds = sweep(axes, scalars, mode=args.mode, workers=args.workers, store=args.store, n_iter=args.iter,
-               chunk_size=args.chunk, log=lambda line: print(line, file=sys.stderr))
+    ds = sweep(
+        axes,
+        scalars,
+        mode=args.mode,
+        workers=args.workers,
+        store=args.store,
+        n_iter=args.iter,
+        chunk_size=args.chunk,
+        log=lambda line: print(line, file=sys.stderr),
+    )
     kept = "" if args.store is None else f"; the chunks are kept in --store {args.store}: a rerun resumes from them"
     save_output("--output", args.output, ds.to_netcdf, note=kept)
     ok = int(np.sum(ds["status"].values == 0))
@@ -398,9 +406,10 @@ def _plot(args):
 
     ds = load_atlas("atlas", args.atlas)
     check_figure_path("--output", args.output)
+    curves = () if args.boundaries is None else load_curves("--boundaries", args.boundaries)
     if args.metric is None:
         samples = () if args.no_insets else fig3_samples(ds)
-        save_output("--output", args.output, lambda name: plot_atlas(ds, samples=samples, path=name))
+        save_output("--output", args.output, lambda name: plot_atlas(ds, samples=samples, path=name, boundaries=curves))
     else:
         points = paper_points(ds) if ds["status"].dims == ("r0", "trig") else {}
         save_output("--output", args.output, lambda name: plot_metric(ds, args.metric, points, path=name))
@@ -408,6 +417,19 @@ def _plot(args):
             print(f"{name}: r0 {r0:g} m, trig {trig:g} rad: speed {speed:.4f} m/s, mCoT {mcot:.4f}")
     print(f"figure written to {args.output}")
     return 0
+
+
+def load_curves(flag, path):
+    """The bifurcation curves in ``path``, the JSON that ``tcaacg continue --two-param ... --json``
+    prints, or CliError naming what is wrong."""
+    source = check_input_file(flag, path)
+    try:
+        curves = json.loads(source.read_text())["two_parameter"]["curves"]
+        for c in curves:
+            c["type"], c["fields"], [pt["values"] for pt in c["points"]]
+    except (ValueError, KeyError, TypeError):
+        raise CliError(flag, f"{path} is not the JSON of tcaacg continue --two-param ... --json") from None
+    return curves
 
 
 def _figures(args):
@@ -418,8 +440,13 @@ def _figures(args):
     for name, path in given.items():
         if path:
             load_atlas(f"--atlas-{name.replace('_', '-')}", path)
-    numbers = make_figures(args.out, args.resolution, {k: v for k, v in given.items() if v}, workers=args.workers,
-                           log=lambda line: print(line, file=sys.stderr))
+    numbers = make_figures(
+        args.out,
+        args.resolution,
+        {k: v for k, v in given.items() if v},
+        workers=args.workers,
+        log=lambda line: print(line, file=sys.stderr),
+    )
     print(json.dumps(numbers, indent=2))
     return 0
 
@@ -474,7 +501,16 @@ def _optimise(args):
             print(f"no stable period-1 gait at the start to optimise from ({gait.search}); pass --q0", file=sys.stderr)
             return 1
         q0 = np.array(gait.fixed_point)
-    result = optimise(params, q0, args.objective, bound, vary, margin=args.margin, bounds=bounds, settings=OptimiseSettings(max_evals=args.max_evals))
+    result = optimise(
+        params,
+        q0,
+        args.objective,
+        bound,
+        vary,
+        margin=args.margin,
+        bounds=bounds,
+        settings=OptimiseSettings(max_evals=args.max_evals),
+    )
     out = result.as_dicts()[0]
     if args.json:
         print(json.dumps(out))
@@ -491,12 +527,81 @@ def _optimise(args):
     return 1 if int(result.status[0]) in failed else 0
 
 
+def _continue(args):
+    from .continuation import continue_branch
+
+    fields = [field for field, _ in PARAM_FLAGS.values()]
+    if args.along not in fields:
+        raise CliError("--along", f"expected one of {', '.join(fields)}, got {args.along!r}")
+    if args.start == args.stop:
+        raise CliError("--to", f"the range must have two different ends, got --from {args.start:g} --to {args.stop:g}")
+    if args.plot:
+        check_figure_path("--plot", args.plot)
+    values = _param_values(args)
+    params = checked_params(args.mode, {**values, args.along: args.start})
+    try:
+        checked_params(args.mode, {**values, args.along: args.stop})
+    except CliError as err:
+        raise CliError("--to", str(err)) from None
+    q0 = check_q0(args.q0, params)
+    if args.two_param is not None:
+        if args.two_param not in fields or args.two_param == args.along:
+            raise CliError(
+                "--two-param", f"expected a Params field other than --along {args.along}, got {args.two_param!r}"
+            )
+        if args.start2 is None or args.stop2 is None or not args.start2 < args.stop2:
+            raise CliError("--from2", "--two-param needs --from2 C --to2 D with C < D")
+        here = float(getattr(params, args.two_param))
+        if not args.start2 <= here <= args.stop2:
+            raise CliError(
+                "--from2", f"the range {args.start2:g}..{args.stop2:g} must hold {args.two_param} = {here:g}"
+            )
+        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.start2})
+        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.stop2})
+    result = continue_branch(params, args.along, args.stop, q0=q0, period=args.period, switch=not args.no_switch)
+    two = None
+    if args.two_param is not None:
+        from .curves import continue_two_param
+
+        two = continue_two_param(params, result, args.two_param, args.start2, args.stop2)
+    if args.json:
+        out = result.as_dict()
+        if two is not None:
+            out["two_parameter"] = two.as_dict()
+        print(json.dumps(out))
+    else:
+        for i, b in enumerate(result.branches):
+            head = f"branch {i}: period {b.period}, {len(b.points)} points"
+            if b.points:
+                head += f", {args.along} {b.points[0].value:.6g} .. {b.points[-1].value:.6g}"
+            print(
+                head
+                + f"; ends: {b.end['reason']} at {b.end.get('value', float('nan')):.10g} ({b.end.get('detail', '')})"
+            )
+            for e in b.events:
+                print(f"  {e.type:16s} {args.along} = {e.value:.10f}  {e.detail}")
+        for line in two.summary() if two is not None else ():
+            print(line)
+    if args.plot:
+        from .plotting import plot_bifurcation
+
+        save_output("--plot", args.plot, lambda name: plot_bifurcation(result, path=name))
+        if not args.json:
+            print(f"bifurcation diagram written to {args.plot}")
+    return 0 if result.branches[0].points else 1
+
+
 def build_parser():
     parser = _Parser(prog="tcaacg", description="The TC-AACG compass-gait walker (JAX).")
     sub = parser.add_subparsers(dest="command", required=True)
     walk = sub.add_parser("walk", help="find the walker's gait and print it")
     _add_param_flags(walk)
-    walk.add_argument("--q0", type=parse_state, default=None, help="start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)")
+    walk.add_argument(
+        "--q0",
+        type=parse_state,
+        default=None,
+        help="start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)",
+    )
     walk.add_argument("--steps", type=positive_int, default=150, help="steps to walk before deciding (default 150)")
     walk.add_argument("--grid", type=positive_int, default=7, help="coarse search: grid^3 starts (default 7)")
     walk.add_argument("--json", action="store_true", help="print one JSON object")
@@ -506,26 +611,54 @@ def build_parser():
     sweep = sub.add_parser("atlas", help="gaits over a grid of one or two parameters (paper Fig. 3) to a netCDF file")
     _add_param_flags(sweep, ranges=True)
     sweep.add_argument("-o", "--output", default="atlas.nc", help="netCDF file to write (default atlas.nc)")
-    sweep.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="worker processes (default: one per core; 1 = in this process)")
+    sweep.add_argument(
+        "--workers",
+        type=positive_int,
+        default=os.cpu_count() or 1,
+        help="worker processes (default: one per core; 1 = in this process)",
+    )
     sweep.add_argument("--chunk", type=positive_int, default=128, help="points per vmapped chunk (default 128)")
-    sweep.add_argument("--iter", type=positive_int, default=120, help="map iterations before deciding the period (default 120)")
+    sweep.add_argument(
+        "--iter", type=positive_int, default=120, help="map iterations before deciding the period (default 120)"
+    )
     sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
     sweep.set_defaults(run=_atlas)
 
-    plot = sub.add_parser("plot", help="plot an atlas file (paper Fig. 3): period regions, R2/R3 boundaries, force insets")
+    plot = sub.add_parser(
+        "plot", help="plot an atlas file (paper Fig. 3): period regions, R2/R3 boundaries, force insets"
+    )
     plot.add_argument("atlas", help="netCDF file written by tcaacg atlas")
     plot.add_argument("-o", "--output", default="atlas.png", help="figure file (png or pdf)")
     plot.add_argument("--no-insets", action="store_true", help="leave out the force insets of sample gaits (a)-(d)")
-    plot.add_argument("--metric", choices=["speed", "mcot"], default=None, help="plot this metric of the stable gaits (paper Fig. 4) with p1, p2, p3")
+    plot.add_argument(
+        "--metric",
+        choices=["speed", "mcot"],
+        default=None,
+        help="plot this metric of the stable gaits (paper Fig. 4) with p1, p2, p3",
+    )
+    plot.add_argument(
+        "--boundaries",
+        default=None,
+        metavar="CURVES.json",
+        help="draw the fold and period-doubling curves of 'tcaacg continue --two-param ... --json' over Fig. 3",
+    )
     plot.set_defaults(run=_plot)
 
-    figs = sub.add_parser("figures", help="compute what is missing and write the paper's Figs. 3-6 (PNG and PDF) and numbers.json")
+    figs = sub.add_parser(
+        "figures", help="compute what is missing and write the paper's Figs. 3-6 (PNG and PDF) and numbers.json"
+    )
     figs.add_argument("--out", default="figs", help="folder for the figures and the atlases they need (default figs)")
-    figs.add_argument("--resolution", choices=["small", "paper"], default="small",
-                      help="atlas grids: small (default, minutes) or paper (0.001 m x 0.01 rad, hours on 2 cores)")
+    figs.add_argument(
+        "--resolution",
+        choices=["small", "paper"],
+        default="small",
+        help="atlas grids: small (default, minutes) or paper (0.001 m x 0.01 rad, hours on 2 cores)",
+    )
     for name in ("k100", "k300", "impulsive", "basins-k100"):
         figs.add_argument(f"--atlas-{name}", default=None, metavar="FILE.nc", help=f"reuse this saved {name} atlas")
-    figs.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)")
+    figs.add_argument(
+        "--workers", type=positive_int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)"
+    )
     figs.set_defaults(run=_figures)
 
     opt = sub.add_parser(
@@ -534,15 +667,68 @@ def build_parser():
     )
     _add_param_flags(opt)
     opt.add_argument("--objective", choices=["speed", "mcot"], required=True, help="maximise speed, or minimise mCoT")
-    opt.add_argument("--max-mcot", type=finite_float, default=None, help="mCoT cap for --objective speed (default: none)")
-    opt.add_argument("--min-speed", type=finite_float, default=None, help="least speed [m/s] for --objective mcot (default: none)")
+    opt.add_argument(
+        "--max-mcot", type=finite_float, default=None, help="mCoT cap for --objective speed (default: none)"
+    )
+    opt.add_argument(
+        "--min-speed", type=finite_float, default=None, help="least speed [m/s] for --objective mcot (default: none)"
+    )
     opt.add_argument("--vary", default="trig", help="comma-separated fields to optimise, e.g. trig,r0,k (default trig)")
-    opt.add_argument("--margin", type=finite_float, default=0.05, help="stability margin: max |eigenvalue| <= 1 - margin (default 0.05)")
-    opt.add_argument("--bounds", default=None, help="box bounds NAME=LO:HI[,...] (defaults: trig=-0.6:0.3, r0=0:0.16, k=20:500)")
-    opt.add_argument("--q0", type=parse_state, default=None, help="start fixed point 'thetadot_s,theta_n,thetadot_n' (default: found as in walk)")
-    opt.add_argument("--max-evals", type=positive_int, default=300, help="budget of map-gradient evaluations (default 300)")
+    opt.add_argument(
+        "--margin",
+        type=finite_float,
+        default=0.05,
+        help="stability margin: max |eigenvalue| <= 1 - margin (default 0.05)",
+    )
+    opt.add_argument(
+        "--bounds", default=None, help="box bounds NAME=LO:HI[,...] (defaults: trig=-0.6:0.3, r0=0:0.16, k=20:500)"
+    )
+    opt.add_argument(
+        "--q0",
+        type=parse_state,
+        default=None,
+        help="start fixed point 'thetadot_s,theta_n,thetadot_n' (default: found as in walk)",
+    )
+    opt.add_argument(
+        "--max-evals", type=positive_int, default=300, help="budget of map-gradient evaluations (default 300)"
+    )
     opt.add_argument("--json", action="store_true", help="print one JSON object")
     opt.set_defaults(run=_optimise)
+    cont = sub.add_parser(
+        "continue",
+        help="follow a gait branch in one parameter: folds, period doublings, NS, class switches, boundaries",
+    )
+    _add_param_flags(cont)
+    cont.add_argument(
+        "--along", required=True, help="the parameter to continue in (a Params field: r0, trig, k, slope, ...)"
+    )
+    cont.add_argument("--from", dest="start", type=finite_float, required=True, help="start value of the parameter")
+    cont.add_argument("--to", dest="stop", type=finite_float, required=True, help="end value of the parameter")
+    cont.add_argument(
+        "--period",
+        type=int,
+        choices=[1, 2, 4, 8],
+        default=1,
+        help="period of the branch when --q0 is given (default 1)",
+    )
+    cont.add_argument(
+        "--q0",
+        type=parse_state,
+        default=None,
+        help="a state near the period-P fixed point at --from (default: the gait walk finds)",
+    )
+    cont.add_argument("--no-switch", action="store_true", help="do not follow the period-doubled branches")
+    cont.add_argument(
+        "--two-param",
+        default=None,
+        metavar="FIELD2",
+        help="also continue every fold and period doubling in (--along, FIELD2): the curves they lie on",
+    )
+    cont.add_argument("--from2", dest="start2", type=finite_float, default=None, help="start of FIELD2's range")
+    cont.add_argument("--to2", dest="stop2", type=finite_float, default=None, help="end of FIELD2's range")
+    cont.add_argument("--json", action="store_true", help="print one JSON object")
+    cont.add_argument("--plot", default=None, metavar="FILE.png", help="save the bifurcation diagram")
+    cont.set_defaults(run=_continue)
     return parser
 
 

@@ -103,8 +103,16 @@ def _evaluate(x, p_from, p_to, period, config):
     return res, jac, status, states, infos, norm
 
 
-def correct(x_pred, tangent, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG,
-            tol: float = 1e-10, max_iter: int = 8) -> Correction:
+def correct(
+    x_pred,
+    tangent,
+    p_from,
+    p_to,
+    period: int,
+    config: SolverConfig = DEFAULT_CONFIG,
+    tol: float = 1e-10,
+    max_iter: int = 8,
+) -> Correction:
     """Newton on ``[F(x); tangent . (x - x_pred)] = 0`` from ``x_pred`` (pseudo-arclength
     corrector; ``tangent = e_4`` fixes mu, natural-parameter Newton). Pure, jit/vmap-able.
 
@@ -141,9 +149,19 @@ def correct(x_pred, tangent, p_from, p_to, period: int, config: SolverConfig = D
 _correct_jit = eqx.filter_jit(correct)
 
 
-def track(q, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG, tol: float = 1e-10,
-          max_iter: int = 8, quick: int = 5, first_step: float = 0.5, min_step: float = 1 / 256,
-          max_tries: int = 24) -> Correction:
+def track(
+    q,
+    p_from,
+    p_to,
+    period: int,
+    config: SolverConfig = DEFAULT_CONFIG,
+    tol: float = 1e-10,
+    max_iter: int = 8,
+    quick: int = 5,
+    first_step: float = 0.5,
+    min_step: float = 1 / 256,
+    max_tries: int = 24,
+) -> Correction:
     """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
     (``correct`` with tangent e_4) from a secant predictor, doubled after a quick correction
@@ -272,7 +290,9 @@ class Event:
             "type": self.type,
             "value": self.value,
             "fixed_point": None if self.point is None else [float(v) for v in self.point.q],
-            "eigenvalues": None if self.point is None else [[float(e.real), float(e.imag)] for e in self.point.eigenvalues],
+            "eigenvalues": None
+            if self.point is None
+            else [[float(e.real), float(e.imag)] for e in self.point.eigenvalues],
             "period": None if self.point is None else self.point.period,
             "branch": self.branch,
             "detail": self.detail,
@@ -284,13 +304,14 @@ class Branch:
     """A followed branch of period-``period`` gaits; ``end`` says why it stopped
     (``reason``: ``range_end``, ``boundary``, ``merge``, ``not_smooth``, ``max_points``,
     ``closed``, ``no_start``; ``value``; ``detail``); ``parent``: the index of the branch it
-    was switched from (None for the first)."""
+    was switched from (None for the first), at the period doubling at ``origin``."""
 
     period: int
     points: list
     events: list
     end: dict
     parent: int | None = None
+    origin: float | None = None
 
     def values(self) -> np.ndarray:
         return np.array([pt.value for pt in self.points])
@@ -318,7 +339,14 @@ class Continuation:
             "events": [e.as_dict() for e in self.events],
             "end": self.branches[0].end if self.branches else {"reason": "no_start"},
             "branches": [
-                {"index": i, "period": b.period, "parent": b.parent, "points": len(b.points), "end": b.end}
+                {
+                    "index": i,
+                    "period": b.period,
+                    "parent": b.parent,
+                    "origin": b.origin,
+                    "points": len(b.points),
+                    "end": b.end,
+                }
                 for i, b in enumerate(self.branches)
             ],
         }
@@ -330,7 +358,7 @@ class ContinuationSettings:
 
     h0, h_min, h_max: first, smallest and largest step (arclength in (q, mu));
     grow: factor after a quick correction (<= ``quick`` Newton iterations); tol: Newton
-    residual; max_iter: Newton iterations per correction; ptol: event location in mu;
+    residual (times P for period P); max_iter: Newton iterations per correction; ptol: event location in mu;
     max_turn: smallest cosine between successive tangents (a sharper turn is refused: the
     step may have jumped to another branch); max_points: per branch; max_period: deepest
     period of a cascade followed by branch switching; switch_h: first step of a switched
@@ -364,17 +392,39 @@ class _Tracer:
         return self.start + float(mu) * (self.stop - self.start)
 
     def correct(self, x_pred, tangent, period) -> Correction:
-        out = _correct_jit(jnp.asarray(x_pred), jnp.asarray(tangent, jnp.float64), self.p_from, self.p_to, period,
-                           self.config, self.s.tol, self.s.max_iter)
+        # The residual's floor (the solver's error) grows with the number of steps in G^P.
+        out = _correct_jit(
+            jnp.asarray(x_pred),
+            jnp.asarray(tangent, jnp.float64),
+            self.p_from,
+            self.p_to,
+            period,
+            self.config,
+            self.s.tol * period,
+            self.s.max_iter,
+        )
         return jax.tree_util.tree_map(np.asarray, out)
 
     def point(self, c: Correction, period) -> BranchPoint:
         a = c.jacobian[:, :3] + np.eye(3)
         return BranchPoint(
-            value=self.value(c.x[3]), mu=float(c.x[3]), q=c.x[:3].copy(), period=period,
-            eigenvalues=np.linalg.eigvals(a), speed=float(np.mean(c.infos.speed)), mcot=float(np.mean(c.infos.mcot)),
-            pushoff_class=tuple(int(k) for k in c.infos.pushoff_class), jacobian=c.jacobian, orbit=c.orbit,
+            value=self.value(c.x[3]),
+            mu=float(c.x[3]),
+            q=c.x[:3].copy(),
+            period=period,
+            eigenvalues=np.linalg.eigvals(a),
+            speed=float(np.mean(c.infos.speed)),
+            mcot=float(np.mean(c.infos.mcot)),
+            pushoff_class=tuple(int(k) for k in c.infos.pushoff_class),
+            jacobian=c.jacobian,
+            orbit=c.orbit,
         )
+
+    def as_period(self, pt: BranchPoint, period) -> BranchPoint:
+        """The orbit of ``pt`` seen as one of ``period`` (a multiple of its own): G^period, its
+        Jacobian and the orbit's steps, from one correction at ``pt``'s parameter."""
+        c = self.correct(np.concatenate([pt.q, [pt.mu]]), np.eye(4)[3], period)
+        return self.point(c, period)
 
     # -- event location on the arc s -> correct(x + s t) ------------------------------------
 
@@ -465,8 +515,11 @@ class _Tracer:
                         end = {"reason": "boundary", "value": where, "status": STATUS_NAMES[status], "detail": detail}
                     elif h <= s.h_min:
                         where = self.value(c.x[3])
-                        end = {"reason": "not_smooth", "value": where,
-                               "detail": f"no correction with steps down to {s.h_min:g} (a non-smooth switch)"}
+                        end = {
+                            "reason": "not_smooth",
+                            "value": where,
+                            "detail": f"no correction with steps down to {s.h_min:g} (a non-smooth switch)",
+                        }
                     else:
                         h /= 2
                     continue
@@ -477,8 +530,9 @@ class _Tracer:
             new_sigma = self._halves(new, half)
             # Back on the period-P/2 branch (sigma ~ 0, or sigma reversed: the step passed the
             # period doubling where the two meet): the branch ends at that doubling.
-            if sigma_dir is not None and (np.linalg.norm(self._sigma(new, half)) < 1e-6
-                                          or float(self._sigma(new, half) @ sigma_dir) < 0):
+            if sigma_dir is not None and (
+                np.linalg.norm(self._sigma(new, half)) < 1e-6 or float(self._sigma(new, half) @ sigma_dir) < 0
+            ):
                 nearest = min(merges, key=lambda e: abs(e.value - new_pt.value), default=None)
                 lo, hi = sorted((pt.value, new_pt.value))
                 if nearest is not None and lo - 1e-3 * abs(hi - lo) <= nearest.value <= hi + 1e-3 * abs(hi - lo):
@@ -522,8 +576,9 @@ class _Tracer:
         for kind in ("fold", "period_doubling", "neimark_sacker"):
             if np.sign(psi[kind]) == np.sign(new_psi[kind]) or psi[kind] == 0:
                 continue
-            at = self._locate_root(x, t, h, period, lambda cc, k=kind: test_functions(cc.jacobian)[k],
-                                   psi[kind], new_psi[kind])
+            at = self._locate_root(
+                x, t, h, period, lambda cc, k=kind: test_functions(cc.jacobian)[k], psi[kind], new_psi[kind]
+            )
             if at is None:
                 continue
             ept = self.point(at, period)
@@ -541,11 +596,16 @@ class _Tracer:
             out.append(Event(kind, ept.value, ept, detail, index))
         if c.infos.pushoff_class.tolist() != new.infos.pushoff_class.tolist():
             before = tuple(int(k) for k in c.infos.pushoff_class)
-            good, bad = self._bisect(x, t, h, period, lambda cc: tuple(int(k) for k in cc.infos.pushoff_class) == before)
+            good, bad = self._bisect(
+                x, t, h, period, lambda cc: tuple(int(k) for k in cc.infos.pushoff_class) == before
+            )
             at = good if good is not None else c
             ept = self.point(at, period)
             after = (new if bad is None or not bool(bad.converged) else bad).infos.pushoff_class
-            names = "/".join(PUSHOFF_CLASS_NAMES[k] for k in before), "/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in after)
+            names = (
+                "/".join(PUSHOFF_CLASS_NAMES[k] for k in before),
+                "/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in after),
+            )
             out.append(Event("pushoff_class", ept.value, ept, f"pushoff class {names[0]} -> {names[1]}", index))
         return sorted(out, key=lambda e: abs(self._mu(e.value) - float(c.x[3])))
 
@@ -612,8 +672,12 @@ def continue_branch(
     if q0 is None:
         gait = find_gait(p_start, config=config)
         if gait.status != "ok":
-            return Continuation(field, start, stop, [Branch(period, [], [], {"reason": "no_start", "value": start,
-                                                                              "detail": gait.search})])
+            return Continuation(
+                field,
+                start,
+                stop,
+                [Branch(period, [], [], {"reason": "no_start", "value": start, "detail": gait.search})],
+            )
         q0, period = np.asarray(gait.fixed_point), gait.period
     q0 = np.asarray(q0, np.float64)
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
@@ -622,9 +686,23 @@ def continue_branch(
     first = tracer.correct(np.concatenate([q0, [0.0]]), e4, period)
     if not bool(first.converged):
         reason = STATUS_NAMES[int(first.status)]
-        return Continuation(field, start, stop, [Branch(period, [], [], {
-            "reason": "no_start", "value": start,
-            "detail": f"Newton on G^{period} from q0 did not converge (residual {float(first.residual):.1e}, {reason})"})])
+        return Continuation(
+            field,
+            start,
+            stop,
+            [
+                Branch(
+                    period,
+                    [],
+                    [],
+                    {
+                        "reason": "no_start",
+                        "value": start,
+                        "detail": f"Newton on G^{period} from q0 did not converge (residual {float(first.residual):.1e}, {reason})",
+                    },
+                )
+            ],
+        )
     branches = [tracer.follow(first, tangent_at(first.jacobian, e4), period, 0)]
     if switch:
         queue = [0]
@@ -643,9 +721,13 @@ def continue_branch(
                     event.detail += "; no period-doubled branch found"
                     continue
                 doublings = [e for e in b.events if e.type == "period_doubling" and e is not event]
-                branches.append(tracer.follow(sw[0], sw[1], 2 * b.period, len(branches), half=b.period,
-                                              merges=doublings))
-                branches[-1].parent = i
+                new = tracer.follow(sw[0], sw[1], 2 * b.period, len(branches), half=b.period, merges=doublings)
+                # The branch's ends at the doublings, as period-2P orbits (the period-P orbit twice).
+                new.points.insert(0, tracer.as_period(event.point, 2 * b.period))
+                if new.end["reason"] == "merge":
+                    new.points.append(tracer.as_period(new.events[-1].point, 2 * b.period))
+                new.parent, new.origin = i, event.value
+                branches.append(new)
                 queue.append(len(branches) - 1)
     return Continuation(field, start, stop, branches)
 
@@ -654,4 +736,3 @@ def _near(branch: Branch, event: Event, tracer) -> bool:
     """Whether ``branch`` (switched from a period doubling) ends by merging at ``event``."""
     tol = 1e-6 * abs(tracer.stop - tracer.start)
     return branch.end.get("reason") == "merge" and abs(branch.end["value"] - event.value) <= tol
-

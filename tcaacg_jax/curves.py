@@ -125,8 +125,18 @@ def _evaluate(y, borders, corners, period, kind, config, tol, psi_tol):
     return res, jac, a, status, klass, jnp.where(status == Status.OK, scaled, jnp.inf)
 
 
-def correct(y_pred, tangent, borders, corners, period: int, kind: str, config: SolverConfig = DEFAULT_CONFIG,
-            tol: float = 1e-10, psi_tol: float = 1e-8, max_iter: int = 8) -> CurveCorrection:
+def correct(
+    y_pred,
+    tangent,
+    borders,
+    corners,
+    period: int,
+    kind: str,
+    config: SolverConfig = DEFAULT_CONFIG,
+    tol: float = 1e-10,
+    psi_tol: float = 1e-8,
+    max_iter: int = 8,
+) -> CurveCorrection:
     """Newton on ``[H(y); tangent . (y - y_pred)] = 0`` from ``y_pred`` (5 equations; with
     ``tangent = e_4`` or ``e_5`` it fixes mu_1 or mu_2). ``borders`` = (b, c), shapes (3,),
     ``corners`` as in ``params_at``. Stops when ``max|F| <= tol`` and ``|psi| <= psi_tol``,
@@ -156,8 +166,17 @@ def correct(y_pred, tangent, borders, corners, period: int, kind: str, config: S
 
     y_pred = jnp.asarray(y_pred, jnp.float64)
     it, y, (res, jac, a, status, klass, norm), _ = jax.lax.while_loop(cond, body, (0, y_pred, blank, inf))
-    return CurveCorrection(y=y, residual=norm, psi=res[3], converged=(norm <= 1) & (status == Status.OK),
-                           iterations=it - 1, jacobian=jac, a=a, status=status, pushoff_class=klass)
+    return CurveCorrection(
+        y=y,
+        residual=norm,
+        psi=res[3],
+        converged=(norm <= 1) & (status == Status.OK),
+        iterations=it - 1,
+        jacobian=jac,
+        a=a,
+        status=status,
+        pushoff_class=klass,
+    )
 
 
 _correct_jit = eqx.filter_jit(correct)
@@ -286,16 +305,30 @@ class _Curve:
         return tuple(lo + float(m) * (hi - lo) for m, (lo, hi) in zip(mu, self.ranges))
 
     def correct(self, y_pred, tangent, borders) -> CurveCorrection:
-        out = _correct_jit(jnp.asarray(y_pred, jnp.float64), jnp.asarray(tangent, jnp.float64),
-                           tuple(jnp.asarray(v) for v in borders), self.corners, self.period, self.kind,
-                           self.config, self.s.tol, self.s.psi_tol, self.s.max_iter)
+        out = _correct_jit(
+            jnp.asarray(y_pred, jnp.float64),
+            jnp.asarray(tangent, jnp.float64),
+            tuple(jnp.asarray(v) for v in borders),
+            self.corners,
+            self.period,
+            self.kind,
+            self.config,
+            self.s.tol,
+            self.s.psi_tol,
+            self.s.max_iter,
+        )
         out = jax.tree_util.tree_map(np.asarray, out)
         self.evaluations += int(out.iterations) + 1
         return out
 
     def point(self, c: CurveCorrection) -> CurvePoint:
-        return CurvePoint(values=self.values(c.y[3:]), mu=c.y[3:].copy(), q=c.y[:3].copy(),
-                          eigenvalues=np.linalg.eigvals(c.a), pushoff_class=tuple(int(k) for k in c.pushoff_class))
+        return CurvePoint(
+            values=self.values(c.y[3:]),
+            mu=c.y[3:].copy(),
+            q=c.y[:3].copy(),
+            eigenvalues=np.linalg.eigvals(c.a),
+            pushoff_class=tuple(int(k) for k in c.pushoff_class),
+        )
 
     def _edge(self, c, new, borders):
         """The correction on the edge of the square that the step from ``c`` to ``new``
@@ -319,8 +352,11 @@ class _Curve:
         points, switches = [], []
         while True:
             if len(points) >= s.max_points:
-                return points, {"reason": "max_points", "values": self.values(c.y[3:]),
-                                "detail": f"{s.max_points} points"}, switches
+                return (
+                    points,
+                    {"reason": "max_points", "values": self.values(c.y[3:]), "detail": f"{s.max_points} points"},
+                    switches,
+                )
             new = self.correct(c.y + h * t, t, borders)
             ok = bool(new.converged)
             if ok:
@@ -333,8 +369,16 @@ class _Curve:
                 where = self.values(c.y[3:])
                 if int(new.status) != Status.OK:
                     name = STATUS_NAMES[int(new.status)]
-                    return points, {"reason": "boundary", "values": where, "status": name,
-                                    "detail": f"one step of the period-{self.period} orbit turns {name}"}, switches
+                    return (
+                        points,
+                        {
+                            "reason": "boundary",
+                            "values": where,
+                            "status": name,
+                            "detail": f"one step of the period-{self.period} orbit turns {name}",
+                        },
+                        switches,
+                    )
                 # At a pushoff-class switch the map is only piecewise smooth: a curve that ends
                 # there meets the switching surface (the corrections land on the other side's
                 # branch or none), which the detail names.
@@ -355,7 +399,11 @@ class _Curve:
                 switches.append({"values": list(pt.values), "detail": f"pushoff class {names[0]} -> {names[1]}"})
             points.append(pt)
             if len(points) > 10 and np.linalg.norm(new.y - start_y) < h / 2:
-                return points, {"reason": "closed", "values": pt.values, "detail": "the curve closed on itself"}, switches
+                return (
+                    points,
+                    {"reason": "closed", "values": pt.values, "detail": "the curve closed on itself"},
+                    switches,
+                )
             borders = borders_of(new.a, self.sigma, borders)
             h = min(h * s.grow, s.h_max) if int(new.iterations) <= s.quick else h
             c, t = new, t_new
@@ -406,8 +454,17 @@ def bifurcation_curve(
     a0 = np.asarray(event.point.jacobian)[:, :3] + np.eye(3)
     borders = borders_of(a0, tracer.sigma)
     first = tracer.correct(np.concatenate([event.point.q, mu0]), np.eye(5)[4], borders)
-    curve = BifurcationCurve(type=event.type, period=event.point.period, field1=field1, field2=field2,
-                             range1=tracer.ranges[0], range2=tracer.ranges[1], points=[], start=0, ends={})
+    curve = BifurcationCurve(
+        type=event.type,
+        period=event.point.period,
+        field1=field1,
+        field2=field2,
+        range1=tracer.ranges[0],
+        range2=tracer.ranges[1],
+        points=[],
+        start=0,
+        ends={},
+    )
     if not bool(first.converged):
         detail = f"no correction at the event (residual {float(first.residual):.1e}, {STATUS_NAMES[int(first.status)]})"
         curve.ends = {d: {"reason": "no_start", "values": start, "detail": detail} for d in ("backward", "forward")}
@@ -456,12 +513,20 @@ class TwoParameter:
                 f"curve {i}: {c.type} of period {c.period}, {len(c.points)} points, {c.field1} "
                 f"{v[:, 0].min():.6g} .. {v[:, 0].max():.6g}, {c.field2} {v[:, 1].min():.6g} .. {v[:, 1].max():.6g}; "
                 f"ends: {c.ends['backward']['reason']} ({c.ends['backward']['detail']}), "
-                f"{c.ends['forward']['reason']} ({c.ends['forward']['detail']}); {c.seconds:.1f} s")
+                f"{c.ends['forward']['reason']} ({c.ends['forward']['detail']}); {c.seconds:.1f} s"
+            )
         return lines + [f"skipped: {s}" for s in self.skipped]
 
 
-def continue_two_param(params, continuation: Continuation, field2: str, start2: float, stop2: float,
-                       config: SolverConfig = DEFAULT_CONFIG, settings: CurveSettings = CurveSettings()) -> TwoParameter:
+def continue_two_param(
+    params,
+    continuation: Continuation,
+    field2: str,
+    start2: float,
+    stop2: float,
+    config: SolverConfig = DEFAULT_CONFIG,
+    settings: CurveSettings = CurveSettings(),
+) -> TwoParameter:
     """Every fold and period doubling of ``continuation`` (all its branches) continued in
     (``continuation.parameter``, ``field2``) over the continuation's range x [start2, stop2].
     An event that lies on a curve already traced (within 1e-6 of the ranges, same type and
@@ -472,10 +537,20 @@ def continue_two_param(params, continuation: Continuation, field2: str, start2: 
     for event in continuation.events:
         if event.type not in CURVE_TYPES or event.point is None:
             continue
-        here = np.array([(event.value - range1[0]) / (range1[1] - range1[0]),
-                         (float(getattr(params, field2)) - range2[0]) / (range2[1] - range2[0])])
-        on = [i for i, c in enumerate(curves) if c.type == event.type and c.period == event.point.period
-              and len(c.points) and np.min(np.linalg.norm(np.array([pt.mu for pt in c.points]) - here, axis=1)) < 1e-6]
+        here = np.array(
+            [
+                (event.value - range1[0]) / (range1[1] - range1[0]),
+                (float(getattr(params, field2)) - range2[0]) / (range2[1] - range2[0]),
+            ]
+        )
+        on = [
+            i
+            for i, c in enumerate(curves)
+            if c.type == event.type
+            and c.period == event.point.period
+            and len(c.points)
+            and np.min(np.linalg.norm(np.array([pt.mu for pt in c.points]) - here, axis=1)) < 1e-6
+        ]
         if on:
             skipped.append(f"{event.type} at {field1} = {event.value:.10g} lies on curve {on[0]}")
             continue
@@ -484,17 +559,23 @@ def continue_two_param(params, continuation: Continuation, field2: str, start2: 
 
 
 def plot_boundaries(ax, curves, x: str = "r0", y: str = "trig"):
-    """Draw ``curves`` (``BifurcationCurve``s, or a ``TwoParameter``) on ``ax`` with the field
+    """Draw ``curves`` (``BifurcationCurve``s or their dicts, or a ``TwoParameter``) on ``ax`` with the field
     ``x`` along x and ``y`` along y (Fig. 3: r0 [m], trig [rad]), solid lines, labelled "PD"
     (black) and "fold" (dark red) once each. Returns ``ax``."""
     curves = curves.curves if isinstance(curves, TwoParameter) else curves
     colours = {"period_doubling": "k", "fold": "darkred"}
     shown = set()
     for c in curves:
-        if not c.points or {c.field1, c.field2} != {x, y}:
+        # A curve, or its ``as_dict()`` (as ``tcaacg continue --two-param --json`` prints it).
+        kind, fields, v = (
+            (c["type"], c["fields"], np.array([pt["values"] for pt in c["points"]]).reshape(-1, 2))
+            if isinstance(c, dict)
+            else (c.type, [c.field1, c.field2], c.values())
+        )
+        if not len(v) or set(fields) != {x, y}:
             continue
-        v = c.values() if c.field1 == x else c.values()[:, ::-1]
-        label = LABELS[c.type] if c.type not in shown else None
-        ax.plot(v[:, 0], v[:, 1], "-", color=colours[c.type], lw=1.4, label=label)
-        shown.add(c.type)
+        v = v if fields[0] == x else v[:, ::-1]
+        label = LABELS[kind] if kind not in shown else None
+        ax.plot(v[:, 0], v[:, 1], "-", color=colours[kind], lw=1.4, label=label)
+        shown.add(kind)
     return ax

@@ -1,4 +1,4 @@
-"""Mechanical energies that each continuous phase conserves (MODEL.md, "Exact checks").
+"""Mechanical energies that each continuous phase conserves (docs/model.md, "Per-step quantities and energy bookkeeping").
 
 Potential energy is measured from the stance (or front) toe; with a slope gamma the height
 along gravity of a point at ``L u(theta)`` is ``L cos(theta + gamma)``. The spring term
@@ -20,11 +20,7 @@ def single_support_energy(y, p):
     """Energy of SS and SSP: hip kinetic + gravitational + spring [J]."""
     v = hip_velocity(y, p.l)
     length = p.l + y[2]
-    return (
-        0.5 * p.m_b * (v @ v)
-        + p.m_b * p.g * length * jnp.cos(y[0] + p.slope)
-        + 0.5 * p.k * (p.r0_eff - y[2]) ** 2
-    )
+    return 0.5 * p.m_b * (v @ v) + p.m_b * p.g * length * jnp.cos(y[0] + p.slope) + 0.5 * p.k * (p.r0_eff - y[2]) ** 2
 
 
 def double_support_energy(z, d, p):

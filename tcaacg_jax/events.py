@@ -54,7 +54,7 @@ UNARMED, SCUFFING, ARMED = 0, 1, 2
 
 
 def swing_guard(y, p, swing):
-    """Heel-strike guard with its arming (MODEL.md, "Phases" 4), by swing phase:
+    """Heel-strike guard with its arming (docs/model.md, "Heel-strike arming"), by swing phase:
 
     ``UNARMED``: ``theta_n``, whose zero (the swing leg passing the vertical) arms the guard;
     ``SCUFFING``: ``-H/l`` while the swing foot is below ground mid-stance (ignored, as in

@@ -122,7 +122,6 @@ def paper_points(ds) -> dict:
     return out
 
 
-
 def p_star(ds, speed: float = 1.0, mcot: float = 0.08, window=(0.05, 0.01)):
     """The paper's p* (Fig. 5): a gait "with a wide basin near V = 1 m/s and mCoT = 0.08",
     found as the stable gait with the largest sum of the three scaled basin lengths among
@@ -133,10 +132,19 @@ def p_star(ds, speed: float = 1.0, mcot: float = 0.08, window=(0.05, 0.01)):
     from .basins import VARIABLES
 
     total = sum(ds[v].values for v in VARIABLES)
-    near = stable_mask(ds) & (np.abs(ds["speed"].values - speed) <= window[0]) & (np.abs(ds["mcot"].values - mcot) <= window[1])
+    near = (
+        stable_mask(ds)
+        & (np.abs(ds["speed"].values - speed) <= window[0])
+        & (np.abs(ds["mcot"].values - mcot) <= window[1])
+    )
     score = np.where(near & np.isfinite(total), total, -np.inf)
     if not np.isfinite(score.max()):
         return None
     i, j = np.unravel_index(np.argmax(score), score.shape)
-    return (float(ds["r0"].values[i]), float(ds["trig"].values[j]), float(ds["speed"].values[i, j]),
-            float(ds["mcot"].values[i, j]), float(total[i, j]))
+    return (
+        float(ds["r0"].values[i]),
+        float(ds["trig"].values[j]),
+        float(ds["speed"].values[i, j]),
+        float(ds["mcot"].values[i, j]),
+        float(total[i, j]),
+    )

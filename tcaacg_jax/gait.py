@@ -5,7 +5,7 @@ Newton iteration on ``F(q) = G^P(q) - q`` with the Jacobian by forward-mode auto
 the map (events included); its stability is ``max |eig(DG^P)|`` (< 1: stable). One
 eigenvalue of DG is exactly zero: the swing leg's velocity is forgotten at each impact.
 ``find_gait`` is what ``tcaacg walk`` does: iterate from a start until the walk settles, else
-search a coarse set of starts on the section, then refine with Newton (MODEL.md, "Finding
+search a coarse set of starts on the section, then refine with Newton (docs/model.md, "Finding
 gaits": basins are small).
 """
 
@@ -131,18 +131,25 @@ def _blank(q):
     return (jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q)
 
 
-def walk_tail(q, params, n_steps, config, keep: int):
-    """Up to ``n_steps`` (traced) steps from q, stopping at the first failure; under vmap the
-    loop ends when every walker has finished, so falls cost little. Returns the last ``keep``
-    states ``(keep, 3)`` (oldest first; the last row is the last good state), the StepInfo of
-    the first ``keep`` steps (rows past the last step are zero) and the status (OK, or the
-    failure's)."""
+def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = None):
+    """Up to ``n_steps`` (traced) steps from q, stopping at the first failure and, with
+    ``settle_tol``, once the walk has settled (``settled_period`` of the last ``keep >= 17``
+    states is not 0); under vmap the loop ends when every walker has finished, so falls cost
+    little. Returns the last ``keep`` states ``(keep, 3)`` (oldest first; the last row is the
+    last good state), the StepInfo of the first ``keep`` steps (rows past the last step are
+    zero) and the status (OK, or the failure's)."""
     info_shape = jax.eval_shape(lambda q: _step(q, params, config)[1], q)
     infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
 
+    def settled(i, states):
+        if settle_tol is None:
+            return jnp.asarray(False)
+        errors = [jnp.max(jnp.abs(states[keep - p :] - states[keep - 2 * p : keep - p])) for p in PERIODS]
+        return (i >= keep) & (jnp.min(jnp.stack(errors)) <= settle_tol)
+
     def cond(c):
-        i, _, _, _, status = c
-        return (i < n_steps) & (status == Status.OK)
+        i, _, states, _, status = c
+        return (i < n_steps) & (status == Status.OK) & ~settled(i, states)
 
     def body(c):
         i, q, states, infos, _ = c
@@ -150,7 +157,9 @@ def walk_tail(q, params, n_steps, config, keep: int):
         ok = info.status == Status.OK
         q = jnp.where(ok, q_next, q)
         states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)
-        infos = jax.tree_util.tree_map(lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info)
+        infos = jax.tree_util.tree_map(
+            lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info
+        )
         return i + 1, q, states, infos, info.status.astype(jnp.int32)
 
     q = jnp.asarray(q, jnp.float64)
@@ -164,7 +173,7 @@ _fixed_points_batch = eqx.filter_jit(
     lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
 )
 _walks_batch = eqx.filter_jit(
-    lambda qs, params, n, config: jax.vmap(lambda q: walk_tail(q, params, n, config, 2 * PERIODS[-1] + 1))(qs)
+    lambda qs, params, n, config, tol: jax.vmap(lambda q: walk_tail(q, params, n, config, 2 * PERIODS[-1] + 1, tol))(qs)
 )
 
 
@@ -180,7 +189,7 @@ def settled_period(qs: np.ndarray, tol: float) -> int:
 
 
 def default_start(params) -> np.ndarray:
-    """A liftoff state typical of real gaits (MODEL.md): theta_s' ~ 0.4 sqrt(g/l), the
+    """A liftoff state typical of real gaits (docs/model.md, "Finding gaits"): theta_s' ~ 0.4 sqrt(g/l), the
     stance leg starting at -0.3 rad, the swing leg leaving at theta_s' / 2 backwards."""
     w = 0.4 / float(time_scale(params))
     theta_n = float(np.arccos(np.cos(0.3) * float(params.l) / float(params.l + params.r0_eff)))
@@ -188,7 +197,7 @@ def default_start(params) -> np.ndarray:
 
 
 def coarse_starts(params, n: int = 7) -> np.ndarray:
-    """An ``n^3`` grid of liftoff states over the ranges where gaits lie (MODEL.md)."""
+    """An ``n^3`` grid of liftoff states over the ranges where gaits lie (docs/model.md, "Finding gaits")."""
     w = 1.0 / float(time_scale(params))
     lo = float(min_swing_angle(params))
     grid = np.meshgrid(
@@ -238,11 +247,15 @@ class Gait:
 
 
 def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, search: str = "") -> Gait:
-    """Refine the period-P orbit through ``q`` by Newton and measure it."""
+    """Refine the period-P orbit through ``q`` by Newton and measure it. An orbit that is one of
+    a shorter period (a slowly settling walk near a period doubling can pass the period-2 test
+    first) is refined and reported with its own period."""
     fp = _fixed_point_jit(jnp.asarray(q, jnp.float64), params, period, config)
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
     qs, infos = simulate(fp.q, params, period, config)
+    if period > 1 and np.max(np.abs(np.asarray(qs[period // 2]) - np.asarray(qs[0]))) <= 1e-7:
+        return describe(fp.q, params, period // 2, config, search)
     orbit = np.asarray(qs[:period])
     first = int(np.argmin(orbit[:, 0]))
     classes = [PUSHOFF_CLASS_NAMES[int(c)] for c in np.asarray(infos.pushoff_class)]
@@ -281,15 +294,21 @@ def find_gait(
         return describe(qs[-1], params, period, config, search="settled from the start state")
 
     starts = coarse_starts(params, grid)
-    # Walks that stop at their first failure (and all together once every one has failed);
-    # the last 17 states decide the period, the first steps' statuses who walked.
-    walks, winfos, last = _walks_batch(jnp.asarray(starts), params, n_steps, config)
+    # Walks that stop at their first failure or once settled (the batch ends when every walk
+    # has); the last 17 states decide the period, the first steps' statuses who walked.
+    walks, winfos, last = _walks_batch(jnp.asarray(starts), params, n_steps, config, tol)
     walks, last = np.asarray(walks), np.asarray(last)
     periods = np.array([settled_period(w, tol) if s == Status.OK else 0 for w, s in zip(walks, last)])
     for period in PERIODS:
         hits = np.nonzero(periods == period)[0]
         if len(hits):
-            gait = describe(walks[hits[0], -1], params, period, config, search=f"settled from {len(hits)} of {len(starts)} coarse starts")
+            gait = describe(
+                walks[hits[0], -1],
+                params,
+                period,
+                config,
+                search=f"settled from {len(hits)} of {len(starts)} coarse starts",
+            )
             if gait.status == "ok":
                 return gait
 

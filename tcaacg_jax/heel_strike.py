@@ -1,6 +1,6 @@
 """The heel-strike (collision) map, with the impulsive pushoff that may precede it.
 
-MODEL.md, "Phases" 5: the hip velocity before impact is ``v- = dr u(theta_s) + L theta_s'
+docs/model.md, "Heel strike: the collision map": the hip velocity before impact is ``v- = dr u(theta_s) + L theta_s'
 u'(theta_s)``; the front leg (the old swing leg) has direction ``u_f = u(theta_n-)``. The
 impact is perfectly inelastic and the massless rigid front leg takes the whole impulse:
 

@@ -1,4 +1,4 @@
-"""Liftoff: where double support ends and the Poincare section lies (MODEL.md, "Phases" 7).
+"""Liftoff: where double support ends and the Poincare section lies (docs/model.md, "Liftoff and the Poincaré section").
 
 The Poincare state is ``q = [theta_s', theta_n, theta_n']`` at liftoff. The new stance leg is
 the front leg (``theta_s = phi``), the new swing leg the lifting rear leg, whose angle and rate

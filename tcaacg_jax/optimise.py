@@ -214,7 +214,9 @@ class Optimum(eqx.Module):
 
 def _with_values(params, names, theta):
     """``params`` with the fields ``names`` set to ``theta[..., i]`` (no range check)."""
-    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in names), params, tuple(theta[..., i] for i in range(len(names))))
+    return eqx.tree_at(
+        lambda p: tuple(getattr(p, n) for n in names), params, tuple(theta[..., i] for i in range(len(names)))
+    )
 
 
 def _evaluate_one(theta, q_guess, params, names, period, config, tol, max_iter):
@@ -323,7 +325,9 @@ def _project(u, grad, span):
 
 def _select(mask, new, old):
     """Per problem (leading axis) ``new`` where mask else ``old``, over a pytree."""
-    return jax.tree_util.tree_map(lambda a, b: np.where(np.reshape(mask, (-1,) + (1,) * (np.ndim(a) - 1)), a, b), new, old)
+    return jax.tree_util.tree_map(
+        lambda a, b: np.where(np.reshape(mask, (-1,) + (1,) * (np.ndim(a) - 1)), a, b), new, old
+    )
 
 
 def optimise(
@@ -378,7 +382,9 @@ def optimise(
         raise ValueError(f"margin must be in [0, 1), got {margin}")
     # Broadcast the problems to one batch of B.
     bound = np.asarray(bound, np.float64)
-    batch = np.broadcast_shapes(start.shape, bound.shape, *(np.shape(bounds[n][0]) for n in vary), *(np.shape(bounds[n][1]) for n in vary))
+    batch = np.broadcast_shapes(
+        start.shape, bound.shape, *(np.shape(bounds[n][0]) for n in vary), *(np.shape(bounds[n][1]) for n in vary)
+    )
     if len(batch) > 1:
         raise ValueError(f"problems must form one batch (B,), got shape {batch}")
     size = batch[0] if batch else 1
@@ -402,7 +408,9 @@ def optimise(
     refs = np.where(status == _RUNNING, ev.metrics.speed if objective == "speed" else ev.metrics.mcot, 1.0)
     refs = np.where(refs > 0, refs, 1.0)
     u = _to_unit(theta, lo, hi)
-    rprop = optax.scale_by_rprop(s.step, eta_minus=0.5, eta_plus=1.2, min_step_size=0.1 * s.xtol, max_step_size=s.max_step)
+    rprop = optax.scale_by_rprop(
+        s.step, eta_minus=0.5, eta_plus=1.2, min_step_size=0.1 * s.xtol, max_step_size=s.max_step
+    )
     state = jax.tree_util.tree_map(np.asarray, rprop.init(u))
     mu = np.zeros((size, 2))
     rho = np.full(size, s.rho)
@@ -476,7 +484,9 @@ def optimise(
             # At the edge: L_rho is minimised within the walking region (see "Stopping").
             edge |= pending & np.all(np.abs(u - np.clip(u - trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
             spent = (status == _RUNNING) & (evaluations >= s.max_evals)
-            status = np.where(spent, _final(_problem(ev, objective, bound, margin, refs)[0], s, OptStatus.MAX_EVALS), status)
+            status = np.where(
+                spent, _final(_problem(ev, objective, bound, margin, refs)[0], s, OptStatus.MAX_EVALS), status
+            )
             pending &= (status == _RUNNING) & ~edge
     g, df, dg = _problem(ev, objective, bound, margin, refs)
     grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)

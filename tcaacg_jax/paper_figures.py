@@ -125,7 +125,10 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         _save(plot_metric(k100, metric, {**points, **({"p*": star} if star else {})}), out, f"fig4_{metric}", written)
     _save(plot_basins(k100, marks), out, "fig5_basins", written)
     if star is not None:
-        i, j = int(np.argmin(np.abs(k100["r0"].values - star[0]))), int(np.argmin(np.abs(k100["trig"].values - star[1])))
+        i, j = (
+            int(np.argmin(np.abs(k100["r0"].values - star[0]))),
+            int(np.argmin(np.abs(k100["trig"].values - star[1]))),
+        )
         q, period = k100["fixed_point"].values[i, j], int(k100["period"].values[i, j])
         n = res["slice_n"]
         codes, values = basin_slice(q, period, point_params(k100, (i, j)), coords=(0, 2), n=(n, n))
@@ -133,7 +136,12 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         _save(plot_basin_slice(codes, values, (0, 2), title=title), out, "fig5_slice_pstar", written)
 
     gaits = {name: stable_gaits(d) for name, d in ds.items()}
-    _save(plot_fronts({LABELS[n]: g for n, g in gaits.items()}, {"p*": star[2:4]} if star else None), out, "fig6_fronts", written)
+    _save(
+        plot_fronts({LABELS[n]: g for n, g in gaits.items()}, {"p*": star[2:4]} if star else None),
+        out,
+        "fig6_fronts",
+        written,
+    )
     versus = compare_fronts(gaits["k300"], gaits["impulsive"])
     numbers = {
         "resolution": resolution,

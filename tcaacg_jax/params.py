@@ -35,7 +35,7 @@ def _is_concrete(x) -> bool:
 
 
 class Params(eqx.Module):
-    """Parameters of the TC-AACG walker (MODEL.md, "Conventions").
+    """Parameters of the TC-AACG walker (docs/model.md, "Conventions" and "Parameters").
 
     Fields (all float64 arrays of one common shape):
         m_b: hip mass [kg].  l: leg length [m].  g: gravity [m/s^2].

@@ -77,8 +77,12 @@ def compare_fronts(a: dict, b: dict, n: int = 101) -> dict:
     costs = np.linspace(lo, hi, n) if lo < hi else np.array([])
     speed_a, speed_b = fastest_at_cost(a["speed"], a["mcot"], costs), fastest_at_cost(b["speed"], b["mcot"], costs)
     return {
-        "speeds": speeds, "mcot_a": mcot_a, "mcot_b": mcot_b,
+        "speeds": speeds,
+        "mcot_a": mcot_a,
+        "mcot_b": mcot_b,
         "cheaper_fraction": float(np.mean(mcot_a < mcot_b)) if speeds.size else np.nan,
-        "costs": costs, "speed_a": speed_a, "speed_b": speed_b,
+        "costs": costs,
+        "speed_a": speed_a,
+        "speed_b": speed_b,
         "faster_fraction": float(np.mean(speed_a > speed_b)) if costs.size else np.nan,
     }

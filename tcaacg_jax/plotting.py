@@ -73,12 +73,14 @@ def plot_forces(ax, stride: Stride, label: str = ""):
     ax.grid(alpha=0.3)
 
 
-def plot_atlas(ds, samples=(), path=None):
+def plot_atlas(ds, samples=(), path=None, boundaries=()):
     """Paper Fig. 3: the period regions S_1/S_2/S_4/S_8 of an atlas dataset in the paper's
     colours (stable gaits only; white: no stable gait), the R2 (spring enabled in single
     support) and R3 (spring extending in single support) boundaries, and, for each of
     ``samples`` (``(label, x, y, Stride)``, at most four), a marker and an inset of the forces
-    on the spring over that gait's stride. Returns the figure."""
+    on the spring over that gait's stride. ``boundaries``: curves of period doublings and folds
+    (``curves.bifurcation_curve`` results or their dicts) drawn over the regions, the exact
+    edges of the stable regions where they exist. Returns the figure."""
     from matplotlib.colors import ListedColormap
 
     # The first swept coordinate (r0 in the paper) runs along x; arrays are (x, y), hence .T.
@@ -103,6 +105,12 @@ def plot_atlas(ds, samples=(), path=None):
             if np.nanmin(klass) < level < np.nanmax(klass):
                 ax.contour(x, y, np.nan_to_num(klass, nan=-1.0), levels=[level], colors="k", linestyles=style)
                 ax.plot([], [], "k" + style, label=label)
+    if boundaries:
+        from .curves import plot_boundaries
+
+        plot_boundaries(ax, boundaries, x_name, y_name)
+        ax.set_xlim(x.min(), x.max())
+        ax.set_ylim(y.min(), y.max())
     for p, colour in PERIOD_COLOURS.items():
         ax.fill_between([], [], color=colour, label=f"$S_{p}$: stable period {p}")
     for (label, sx, sy, stride), inset in zip(samples, insets):
@@ -142,7 +150,9 @@ def plot_metric(ds, metric: str, points: dict | None = None, path=None):
     mesh = ax.pcolormesh(x, y, value, cmap="viridis", shading="nearest")
     fig.colorbar(mesh, ax=ax, label=METRIC_LABELS[metric])
     if (x_name, y_name) == ("r0", "trig"):
-        ax.add_patch(plt.Rectangle((0.1, -0.4), x.max() - 0.1, 0.3, fill=False, ec=PUSHOFF_COLOUR, lw=2, label=r"$p_{ssp}$"))
+        ax.add_patch(
+            plt.Rectangle((0.1, -0.4), x.max() - 0.1, 0.3, fill=False, ec=PUSHOFF_COLOUR, lw=2, label=r"$p_{ssp}$")
+        )
         ax.legend(fontsize=8, loc="upper left")
     for name, (px, py, *_) in (points or {}).items():
         ax.plot(px, py, "o", mfc="white", mec="k", ms=5)
@@ -171,7 +181,9 @@ def plot_fronts(models: dict, points: dict | None = None, path=None):
         speed, mcot = np.asarray(gaits["speed"]), np.asarray(gaits["mcot"])
         ax.scatter(mcot, speed, s=3, color=colour, alpha=0.25, lw=0)
         front = pareto_front(speed, mcot)
-        ax.step(mcot[front], speed[front], where="post", color=colour, lw=1.8, label=f"{label} ({len(speed)} stable gaits)")
+        ax.step(
+            mcot[front], speed[front], where="post", color=colour, lw=1.8, label=f"{label} ({len(speed)} stable gaits)"
+        )
     for name, (px, py) in (points or {}).items():
         ax.plot(py, px, "o", mfc="white", mec="k", ms=5)
         ax.annotate(name, (py, px), xytext=(4, 4), textcoords="offset points", fontsize=9)
@@ -196,8 +208,9 @@ EVENT_MARKERS = {
 
 
 def plot_bifurcation(cont, path=None, labels: bool = True):
-    """A bifurcation diagram of a ``continuation.Continuation``: speed and max |eigenvalue|
-    of every branch against the parameter, stable parts solid and unstable ones dashed, each
+    """A bifurcation diagram of a ``continuation.Continuation``: speed and the per-step
+    multiplier ``max |eig(DG^P)|^(1/P)`` (1 at a bifurcation, comparable across periods) of every
+    branch against the parameter, stable parts solid and unstable ones dashed, each
     period in its own colour (the paper's S_P colours), the located events marked (and
     labelled with their type). Returns the figure."""
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True, constrained_layout=True)
@@ -208,7 +221,8 @@ def plot_bifurcation(cont, path=None, labels: bool = True):
         x = branch.values()
         colour = PERIOD_COLOURS.get(branch.period, "k")
         stable = np.array([pt.stable for pt in branch.points])
-        for ax, y in zip(axes, ([pt.speed for pt in branch.points], [pt.max_abs_eig for pt in branch.points])):
+        per_step = [pt.max_abs_eig ** (1 / branch.period) for pt in branch.points]
+        for ax, y in zip(axes, ([pt.speed for pt in branch.points], per_step)):
             y = np.asarray(y)
             for flag, style in ((True, "-"), (False, "--")):
                 # Each piece includes its neighbours' ends so stable and unstable pieces join.
@@ -223,15 +237,15 @@ def plot_bifurcation(cont, path=None, labels: bool = True):
         if event.point is None:
             continue
         marker, text = EVENT_MARKERS[event.type]
-        for ax, y in zip(axes, (event.point.speed, event.point.max_abs_eig)):
+        for ax, y in zip(axes, (event.point.speed, event.point.max_abs_eig ** (1 / event.point.period))):
             ax.plot(event.value, y, marker, mfc="white", mec="k", ms=6, zorder=5)
-            if labels:
+            if labels and event.type != "merge":  # a merge sits on the doubling it ends at
                 ax.annotate(text, (event.value, y), xytext=(3, 4), textcoords="offset points", fontsize=7)
     axes[0].plot([], [], "k-", label="stable")
     axes[0].plot([], [], "k--", label="unstable")
     axes[1].axhline(1.0, color="0.5", lw=0.8)
     axes[0].set_ylabel(METRIC_LABELS["speed"])
-    axes[1].set_ylabel("max |eigenvalue|")
+    axes[1].set_ylabel(r"per step: max $|\lambda(DG^P)|^{1/P}$")
     axes[1].set_xlabel(cont.parameter)
     axes[0].legend(fontsize=8, loc="best")
     for ax in axes:

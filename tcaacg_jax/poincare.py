@@ -1,6 +1,6 @@
 """The Poincare map of the walker: one step, liftoff to liftoff.
 
-``G(q) = q+`` with ``q = [theta_s', theta_n, theta_n']`` at liftoff (MODEL.md, "Phases" 7).
+``G(q) = q+`` with ``q = [theta_s', theta_n, theta_n']`` at liftoff (docs/model.md, "Liftoff and the Poincaré section").
 A step is: single support with pushoff (``stance.py``) -> heel strike (``heel_strike.py``)
 -> double support (``phases/double_support.py``, skipped for rigid legs) -> liftoff
 (``liftoff.py``). The map is a pure function of (q, params): it jits, vmaps over states and
@@ -99,7 +99,9 @@ def _step(q, p: Params, config: SolverConfig):
     t_max = config.max_step_time * events.time_scale(p)
     y0, valid = stance_start(q, p)
     stance, segments = single_support(y0, p, config, t_max, done=~valid)
-    status = jnp.where(valid, stance.status, jnp.where(jnp.all(jnp.isfinite(q)), Status.INVALID_STATE, Status.NONFINITE))
+    status = jnp.where(
+        valid, stance.status, jnp.where(jnp.all(jnp.isfinite(q)), Status.INVALID_STATE, Status.NONFINITE)
+    )
     struck = status == Status.OK
 
     hit = heel_strike(stance.y, p, stance.extending)

@@ -90,7 +90,9 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
             continue
         extending = rec.segments.extending[i]
         dtmax = config.spring_dtmax(params) if bool(extending) else None
-        ts, ys = _dense(single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config, dtmax)
+        ts, ys = _dense(
+            single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config, dtmax
+        )
         ys = np.asarray(ys)
         force_p = np.asarray(jax.vmap(propulsive_force, (0, None))(jnp.asarray(ys), params))
         force_i = np.asarray(jax.vmap(impeding_force, (0, None))(jnp.asarray(ys), params))
@@ -99,14 +101,22 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
         parts.append((np.asarray(ts), ys[:, 0], ys[:, 4], ys[:, 2], force_p, force_i, phase, energy))
     if status == Status.OK and float(rec.liftoff_time) > float(rec.strike_time):
         ts, zs = _dense(
-            double_support_field, rec.strike_time, rec.liftoff_time, rec.ds_start, (params, rec.step_length),
-            points_per_phase, config, config.spring_dtmax(params),
+            double_support_field,
+            rec.strike_time,
+            rec.liftoff_time,
+            rec.ds_start,
+            (params, rec.step_length),
+            points_per_phase,
+            config,
+            config.spring_dtmax(params),
         )
         w, r, _, _ = jax.vmap(rear_leg, (0, None, None))(zs, rec.step_length, params)
         rear_angle = np.arctan2(np.asarray(w[:, 0]), np.asarray(w[:, 1]))
         nan = np.full(len(ts), np.nan)
         energy = np.asarray(jax.vmap(double_support_energy, (0, None, None))(zs, rec.step_length, params))
-        parts.append((np.asarray(ts), rear_angle, np.asarray(zs[:, 0]), np.asarray(r), nan, nan, np.full(len(ts), 2), energy))
+        parts.append(
+            (np.asarray(ts), rear_angle, np.asarray(zs[:, 0]), np.asarray(r), nan, nan, np.full(len(ts), 2), energy)
+        )
     columns = [np.concatenate(c) for c in zip(*parts)]
     t, theta_s = columns[0], columns[1]
     single = columns[6] < 2

@@ -68,10 +68,14 @@ class SolverConfig(eqx.Module):
         oscillation, see ``spring_dtmax``). Without a guard, ``ts`` are output times (dense
         re-integration of a phase whose end is known)."""
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
-        event = None if guard is None else diffrax.Event(
-            lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.maximum(guard(t, y, args), 1.0)),
-            root_finder=Illinois(rtol=self.event_tol, atol=self.event_tol, ftol=0.1 * self.event_tol),
-            direction=False,
+        event = (
+            None
+            if guard is None
+            else diffrax.Event(
+                lambda t, y, args, **kwargs: jnp.where(t > t0, guard(t, y, args), jnp.maximum(guard(t, y, args), 1.0)),
+                root_finder=Illinois(rtol=self.event_tol, atol=self.event_tol, ftol=0.1 * self.event_tol),
+                direction=False,
+            )
         )
         return diffrax.diffeqsolve(
             diffrax.ODETerm(field),

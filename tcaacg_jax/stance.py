@@ -13,7 +13,7 @@ the active guards (``events.py``); the guard that is zero says what happened:
     pushoff   -> SSP starts       stop   -> spring back at r = 0, 1/2 m_b r'^2 lost, SS again
 
 At the start of every segment the failure guards and the pushoff condition are tested, so a
-walker whose spring is enabled while F_p > F_i already holds starts pushing at once (MODEL.md,
+walker whose spring is enabled while F_p > F_i already holds starts pushing at once (docs/model.md,
 "Phases" 2). Members that have finished integrate over an empty interval (t1 = t0).
 """
 

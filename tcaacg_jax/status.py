@@ -1,4 +1,4 @@
-"""Step outcomes: the failure codes of MODEL.md ("Failures") as small integers.
+"""Step outcomes: the failure codes of docs/model.md ("Status codes") as small integers.
 
 A step that fails carries its code in ``StepInfo.status``; everything else it returns is a
 finite placeholder, so one failing member of a batch never disturbs the others.
@@ -29,7 +29,7 @@ def status_name(code) -> str:
 
 
 class PushoffClass(enum.IntEnum):
-    """The paper's Fig. 3 regions (MODEL.md, "Per-step quantities")."""
+    """The paper's Fig. 3 regions (docs/model.md, "Pushoff classes (R1, R2, R3)")."""
 
     NONE = 0  # R1: the spring is not enabled during single support
     TRIG = 1  # R2 only: enabled in single support, not extending before heel strike

@@ -24,7 +24,7 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-# The paper's sample point p2 (MODEL.md) and a start inside its small basin.
+# The paper's sample point p2 (docs/model.md, "The paper's sample points") and a start inside its small basin.
 P2 = dict(k=100.0, r0=0.11, trig=-0.25)
 P2_START = np.array([1.30, 0.55, 0.75])
 # Garcia et al. (1998) simplest walking model, in units of l and sqrt(l/g).

@@ -1,5 +1,5 @@
 """Independent numpy/scipy reference implementation of one step (the Poincare map)
-of the TC-AACG biped model described in /work/shared/MODEL.md.
+of the TC-AACG biped model described in docs/model.md.
 
 This module deliberately imports nothing from the package under test; it exists so
 that the test suite can compare the JAX implementation against a second, plainly
@@ -64,7 +64,7 @@ def hip_energy_at_liftoff(theta_s, thetadot_s, p):
     """Hip kinetic + gravitational energy at a liftoff (stance leg rigid, length l;
     potential measured from the stance toe, along the tilted gravity)."""
     m_b, l, g, gam = p["m_b"], p["l"], p["g"], p.get("slope", 0.0)
-    return 0.5 * m_b * l * l * thetadot_s ** 2 + m_b * g * l * math.cos(theta_s + gam)
+    return 0.5 * m_b * l * l * thetadot_s**2 + m_b * g * l * math.cos(theta_s + gam)
 
 
 def _event(fn):
@@ -148,8 +148,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     def rhs_ss(t, y):
         ths, thds, _, _, thn, _ = y
         N = m_b * (g * math.cos(ths + gam) - l * thds * thds)
-        return [thds, (g / l) * math.sin(ths + gam), 0.0, 0.0,
-                y[TND], N / (m_b * b) * math.sin(ths - thn)]
+        return [thds, (g / l) * math.sin(ths + gam), 0.0, 0.0, y[TND], N / (m_b * b) * math.sin(ths - thn)]
 
     def rhs_ssp(t, y):
         ths, thds, r, rd, thn, thnd = y
@@ -186,8 +185,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
         return _event(lambda t, y: y[idx] if t >= t_on else 1.0)
 
     def integrate(fun, t0, y0, events):
-        sol = solve_ivp(fun, (t0, t_max), y0, method="DOP853", events=events,
-                        rtol=rtol, atol=atol)
+        sol = solve_ivp(fun, (t0, t_max), y0, method="DOP853", events=events, rtol=rtol, atol=atol)
         if sol.status == -1:
             return None, None, None
         for i, te in enumerate(sol.t_events):
@@ -236,8 +234,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
             i, te, ye = integrate(rhs_ss, t, y, events)
         else:  # SSP
             names = ["fall_back", "flight", "no_strike", "stop"]
-            events = [ev_fall_back, ev_flight_ssp, ev_no_strike,
-                      make_zero_start_guard(R, ssp_guard_on)]
+            events = [ev_fall_back, ev_flight_ssp, ev_no_strike, make_zero_start_guard(R, ssp_guard_on)]
             names.append("strike" if armed else "arm")
             events.append(ev_strike if armed else ev_arm)
             i, te, ye = integrate(rhs_ssp, t, y, events)
@@ -281,8 +278,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     # ------------------------------------------------------------------ collision
     phase_s, t_s, ys = strike
     ths, thds, r_m, rd_m, thn, thnd = (float(v) for v in ys)
-    strike_state = dict(theta_s=ths, thetadot_s=thds, r=r_m, rdot=rd_m,
-                        theta_n=thn, thetadot_n=thnd, t=t_s)
+    strike_state = dict(theta_s=ths, thetadot_s=thds, r=r_m, rdot=rd_m, theta_n=thn, thetadot_n=thnd, t=t_s)
     L_m = l + r_m
     d = L_m * math.sin(ths) - l * math.sin(thn)
 
@@ -296,8 +292,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     else:
         pclass = "none"
 
-    common = dict(strike_state=strike_state, step_length=d, pushoff_class=pclass,
-                  stop_loss=book["stop_loss"])
+    common = dict(strike_state=strike_state, step_length=d, pushoff_class=pclass, stop_loss=book["stop_loss"])
 
     us = _u(ths)
     v = rd_m * us + L_m * thds * _du(ths)
@@ -341,6 +336,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
         return w, nw, ur, hd
 
     if r0e > 0.0:
+
         def rhs_ds(t, z):
             phi, phid = z
             _, nw, ur, _ = rear(phi, phid)
@@ -400,8 +396,9 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     th_n_new = math.atan2(w[0], w[1])
     thd_n_new = (w[1] * wd[0] - w[0] * wd[1]) / (nw * nw)
     q_next = np.array([phid, th_n_new, thd_n_new])
-    common.update(ds_time=t_lo - t_s, step_time=t_lo, energy_in=energy_in,
-                  liftoff_state=dict(theta_s=phi, thetadot_s=phid))
+    common.update(
+        ds_time=t_lo - t_s, step_time=t_lo, energy_in=energy_in, liftoff_state=dict(theta_s=phi, thetadot_s=phid)
+    )
     if not _finite(q_next):
         return fail("nonfinite", **common)
     if phi >= 0.0:

@@ -76,10 +76,13 @@ def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path
 
 def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
     from dask import distributed
+
     # Worker threads in this process share its compiled programs; worker processes would each
     # compile them again (minutes) and test nothing more of the executor path.
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor())
     np.testing.assert_array_equal(out["status"], one_chunk["status"])
     np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)

@@ -60,7 +60,10 @@ CASES = [
     (["atlas", "--r0", "0.1:0.1:3"], "--r0: a range of 3 points needs start < stop"),
     (["atlas", "--r0", "0.1:0.2:1"], "--r0: a one-point range needs start == stop"),
     (["atlas", "--trig", "inf"], "--trig: expected a finite number"),
-    (["atlas", "--r0", "0:0.2:3", "--trig", "-0.3:-0.2:2", "--k", "100:200:2"], "--k, --r0, --trig: an atlas sweeps one or two"),
+    (
+        ["atlas", "--r0", "0:0.2:3", "--trig", "-0.3:-0.2:2", "--k", "100:200:2"],
+        "--k, --r0, --trig: an atlas sweeps one or two",
+    ),
     (["atlas", "--r0", "0.5:1.5:3"], "--r0: parameter r0 out of range"),
     (["atlas", "--k", "-10:100:3"], "--k: parameter k out of range"),
     (["atlas", "--workers", "0"], "--workers: expected a whole number >= 1"),
@@ -88,8 +91,14 @@ CASES = [
     # figures: the output folder, the reused atlases, choices, counts
     (["figures", "--out", "{tmp}/file.txt"], "--out: {tmp}/file.txt is a file, not a folder"),
     (["figures", "--out", "/proc/figs"], "--out: cannot write in folder /proc"),
-    (["figures", "--out", "{tmp}/figs", "--atlas-k100", "{tmp}/missing.nc"], "--atlas-k100: {tmp}/missing.nc does not exist"),
-    (["figures", "--out", "{tmp}/figs", "--atlas-basins-k100", "{tmp}/file.txt"], "--atlas-basins-k100: {tmp}/file.txt is not a"),
+    (
+        ["figures", "--out", "{tmp}/figs", "--atlas-k100", "{tmp}/missing.nc"],
+        "--atlas-k100: {tmp}/missing.nc does not exist",
+    ),
+    (
+        ["figures", "--out", "{tmp}/figs", "--atlas-basins-k100", "{tmp}/file.txt"],
+        "--atlas-basins-k100: {tmp}/file.txt is not a",
+    ),
     (["figures", "--resolution", "huge"], "--resolution: invalid choice"),
     (["figures", "--workers", "0"], "--workers: expected a whole number >= 1"),
     # optimise: required and conflicting flags, bounds, budgets
@@ -128,7 +137,9 @@ def files(tmp_path_factory):
     (tmp / "dir").mkdir()
     xr.Dataset({"x": ("n", np.arange(3.0))}).to_netcdf(tmp / "other.nc")
     status = np.zeros((2, 2), np.int64)
-    xr.Dataset({"status": (("r0", "trig"), status)}, coords={"r0": [0.1, 0.11], "trig": [-0.3, -0.2]}).to_netcdf(tmp / "atlas.nc")
+    xr.Dataset({"status": (("r0", "trig"), status)}, coords={"r0": [0.1, 0.11], "trig": [-0.3, -0.2]}).to_netcdf(
+        tmp / "atlas.nc"
+    )
     return tmp
 
 
@@ -139,9 +150,15 @@ def no_computation(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("computation started before the input was checked")
 
-    for module, name in [("gait", "find_gait"), ("atlas", "sweep"), ("paper_figures", "make_figures"),
-                         ("optimise", "optimise"), ("figures", "fig3_samples"), ("plotting", "plot_atlas"),
-                         ("plotting", "plot_metric")]:
+    for module, name in [
+        ("gait", "find_gait"),
+        ("atlas", "sweep"),
+        ("paper_figures", "make_figures"),
+        ("optimise", "optimise"),
+        ("figures", "fig3_samples"),
+        ("plotting", "plot_atlas"),
+        ("plotting", "plot_metric"),
+    ]:
         monkeypatch.setattr(importlib.import_module(f"tcaacg_jax.{module}"), name, forbidden)
 
 

@@ -15,7 +15,22 @@ KEYS = {"status", "period", "fixed_point", "max_abs_eig", "speed", "mcot", "step
 
 def test_walk_json_reports_the_p2_gait(capsys, tmp_path, p2_gait):
     plot = tmp_path / "stride.png"
-    code = main(["walk", "--k", "100", "--r0", "0.11", "--trig", "-0.25", "--q0", "1.30,0.55,0.75", "--json", "--plot", str(plot)])
+    code = main(
+        [
+            "walk",
+            "--k",
+            "100",
+            "--r0",
+            "0.11",
+            "--trig",
+            "-0.25",
+            "--q0",
+            "1.30,0.55,0.75",
+            "--json",
+            "--plot",
+            str(plot),
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and KEYS <= set(out)
     assert out["status"] == "ok" and out["period"] == 1 and out["pushoff_class"] == "ext"
@@ -48,7 +63,21 @@ def test_atlas_and_plot_commands_write_a_dataset_and_a_figure(tmp_path):
     import xarray as xr
 
     nc, png = tmp_path / "a.nc", tmp_path / "a.png"
-    args = ["atlas", "--k", "100", "--r0", "0.1:0.11:3", "--trig", "-0.27:-0.23:3", "--workers", "1", "--chunk", "16", "-o", str(nc)]
+    args = [
+        "atlas",
+        "--k",
+        "100",
+        "--r0",
+        "0.1:0.11:3",
+        "--trig",
+        "-0.27:-0.23:3",
+        "--workers",
+        "1",
+        "--chunk",
+        "16",
+        "-o",
+        str(nc),
+    ]
     assert main(args) == 0
     ds = xr.load_dataset(nc)
     assert ds["status"].dims == ("r0", "trig") and ds["fixed_point"].shape == (3, 3, 3)

@@ -21,7 +21,9 @@ R0_LINE = dict(k=100.0, trig=-0.19)
 def cascade(garcia_gait):
     """The simplest walker from slope 0.009 to 0.0185: period 1 -> 2 -> 4."""
     p = tc.Params(**GARCIA)
-    return continue_branch(p, "slope", 0.0185, q0=np.asarray(garcia_gait.q), settings=ContinuationSettings(max_period=4))
+    return continue_branch(
+        p, "slope", 0.0185, q0=np.asarray(garcia_gait.q), settings=ContinuationSettings(max_period=4)
+    )
 
 
 def test_simplest_walker_first_period_doubling_is_located_to_1e_8(cascade, garcia_gait):
@@ -96,7 +98,7 @@ def test_r0_period_two_branch_equals_the_orbit_a_walk_settles_to(r0_line):
     two = [b for b in r0_line.branches if b.period == 2]
     assert len(two) == 1  # one bubble: switched at one doubling, merging at the other
     assert two[0].end["reason"] == "merge"
-    assert {round(two[0].points[0].value, 8), round(two[0].end["value"], 8)} == {round(lo, 8), round(hi, 8)}
+    assert {round(two[0].origin, 8), round(two[0].end["value"], 8)} == {round(lo, 8), round(hi, 8)}
     mid = min(two[0].points, key=lambda pt: abs(pt.value - 0.5 * (lo + hi)))
     assert mid.stable
     p = tc.Params(r0=mid.value, **R0_LINE)
@@ -108,8 +110,27 @@ def test_r0_period_two_branch_equals_the_orbit_a_walk_settles_to(r0_line):
 
 def test_cli_continue_prints_one_json_object(capsys, tmp_path):
     plot = tmp_path / "bif.png"
-    argv = ["continue", "--mode", "passive", "--b", "1", "--l", "1", "--g", "1", "--along", "slope", "--from", "0.014",
-            "--to", "0.0155", "--no-switch", "--json", "--plot", str(plot)]
+    argv = [
+        "continue",
+        "--mode",
+        "passive",
+        "--b",
+        "1",
+        "--l",
+        "1",
+        "--g",
+        "1",
+        "--along",
+        "slope",
+        "--from",
+        "0.014",
+        "--to",
+        "0.0155",
+        "--no-switch",
+        "--json",
+        "--plot",
+        str(plot),
+    ]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["parameter"] == "slope" and out["end"]["reason"] == "range_end"

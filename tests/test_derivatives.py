@@ -83,7 +83,11 @@ def test_derivative_with_respect_to_parameters_matches_finite_differences(walkin
     cols = []
     for j in range(3):
         e = jnp.zeros(3).at[j].set(scales[j])
-        cols.append((-step(theta + 2 * e) + 8 * step(theta + e) - 8 * step(theta - e) + step(theta - 2 * e)) / (12 * scales[j]))
+        cols.append(
+            (-step(theta + 2 * e) + 8 * step(theta + e) - 8 * step(theta - e) + step(theta - 2 * e)) / (12 * scales[j])
+        )
     fd = jnp.stack(cols, axis=1)
     for j in range(3):  # column by column: the parameters have different units
-        np.testing.assert_allclose(np.asarray(jac[:, j]), np.asarray(fd[:, j]), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd[:, j]))))
+        np.testing.assert_allclose(
+            np.asarray(jac[:, j]), np.asarray(fd[:, j]), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd[:, j])))
+        )

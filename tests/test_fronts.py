@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tcaacg_jax as tc
-from tcaacg_jax.atlas import atlas, solve_chunk, to_dataset, FIELDS
+from tcaacg_jax.atlas import FIELDS, atlas, solve_chunk, to_dataset
 from tcaacg_jax.pareto import compare_fronts, pareto_front, stable_gaits
 
 

@@ -84,7 +84,9 @@ def test_jacobian_of_G2_matches_finite_differences(garcia_branch):
 
 def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     slopes = np.array([0.009, 0.016, 0.019, 0.009])
-    qs = jnp.stack([garcia_branch[0.009].q, garcia_branch[0.016].q + 1e-4, garcia_branch[0.016].q, jnp.array([-1.0, 0.2, 0.0])])
+    qs = jnp.stack(
+        [garcia_branch[0.009].q, garcia_branch[0.016].q + 1e-4, garcia_branch[0.016].q, jnp.array([-1.0, 0.2, 0.0])]
+    )
     a = tc.attractors_batch(qs, tc.Params(**{**GARCIA, "slope": slopes}), 300)
     assert [int(s) for s in a.status] == [tc.Status.OK, tc.Status.OK, tc.Status.APERIODIC, tc.Status.FALL_BACK]
     assert [int(x) for x in a.period] == [1, 2, 0, 0]

@@ -15,7 +15,7 @@ import pytest
 
 import tcaacg_jax as tc
 from tcaacg_jax.cli import main
-from tcaacg_jax.optimise import OptStatus, OptimiseSettings, evaluate, optimise, walks
+from tcaacg_jax.optimise import OptimiseSettings, OptStatus, evaluate, optimise, walks
 
 R0 = 0.11  # [m], k = 100 N/m: the walking range of trig is about [-0.42, -0.15] (atlas)
 CAP = 0.068  # mCoT cap: binding (the unconstrained fastest gait, p2, has mCoT 0.0682)
@@ -63,7 +63,12 @@ def poor_start():
 def test_speed_under_a_cost_cap_from_a_poor_start_beats_every_scanned_gait_that_meets_the_cap(poor_start, scan):
     res = poor_start
     assert res.status[0] == OptStatus.CONVERGED
-    trig, speed, mcot, eig = float(res.theta[0, 0]), res.metrics.speed[0], res.metrics.mcot[0], res.metrics.max_abs_eig[0]
+    trig, speed, mcot, eig = (
+        float(res.theta[0, 0]),
+        res.metrics.speed[0],
+        res.metrics.mcot[0],
+        res.metrics.max_abs_eig[0],
+    )
     # The constraints hold (to feas_tol) and the gait is stable with the margin.
     assert mcot <= CAP * (1 + OptimiseSettings().feas_tol) and eig <= 0.95 and bool(res.metrics.converged[0])
     # At least as fast as every scanned gait that meets the cap (all are stable enough) ...
@@ -99,7 +104,21 @@ def test_cost_cap_no_gait_meets_ends_as_infeasible_at_the_cheapest_gait(scan):
 
 def test_optimise_command_prints_the_same_optimum(capsys, poor_start):
     q0 = ",".join(str(x) for x in POOR_Q)
-    argv = ["optimise", "--objective", "speed", "--max-mcot", str(CAP), "--vary", "trig", "--r0", str(R0), "--trig", str(POOR_TRIG), "--q0", q0]
+    argv = [
+        "optimise",
+        "--objective",
+        "speed",
+        "--max-mcot",
+        str(CAP),
+        "--vary",
+        "trig",
+        "--r0",
+        str(R0),
+        "--trig",
+        str(POOR_TRIG),
+        "--q0",
+        q0,
+    ]
     assert main(argv + ["--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "converged" and out["evaluations"] == int(poor_start.evaluations[0])

@@ -1,4 +1,4 @@
-"""Exact checks any correct implementation passes (MODEL.md, "Exact checks"), and the
+"""Exact checks any correct implementation passes (docs/model.md, "Exact checks the tests use"), and the
 published simplest-walking-model gait (Garcia et al. 1998)."""
 
 import jax.numpy as jnp

@@ -1,4 +1,4 @@
-"""The JAX map agrees with an independent plain scipy implementation of MODEL.md
+"""The JAX map agrees with an independent plain scipy implementation of docs/model.md
 (``reference_scipy.py``: solve_ivp, DOP853, directional terminal events, rtol 1e-12) on
 random (state, parameter) points: walking ones (next state to 1e-8) and ones that fail in
 every way (same status code)."""

@@ -28,7 +28,9 @@ def test_round_trip_and_a_missing_file(tmp_path, capsys):
     assert os.listdir(tmp_path) == ["c.npz"]  # no temporary file left behind
 
 
-@pytest.mark.parametrize("damage", ["truncate", "garble", "empty", "no_checksum", "bad_checksum", "wrong_keys", "wrong_length"])
+@pytest.mark.parametrize(
+    "damage", ["truncate", "garble", "empty", "no_checksum", "bad_checksum", "wrong_keys", "wrong_length"]
+)
 def test_a_bad_chunk_is_refused_with_one_line(tmp_path, capsys, damage):
     path = tmp_path / "c.npz"
     save_chunk(path, chunk())

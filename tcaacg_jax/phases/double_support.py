@@ -3,7 +3,7 @@
 The front toe is at the origin, the rear toe at ``(-d, 0)``, d the step length. The state is
 ``z = [phi, w]``, phi the front-leg angle; hip ``h = l u(phi)``; rear leg ``w = h + (d, 0)``,
 extension ``r = |w| - l``, direction ``u_r = w / |w|``, spring force ``F = k (r0 - r)``
-(MODEL.md, "Phases" 6):
+(docs/model.md, "Double support (DS)"):
 
     l phi'' = g sin(phi + gamma) + (F / m_b) (u_r . u'(phi))
     N_f     = m_b (g cos(phi + gamma) - l phi'^2) - F (u_r . u(phi))     (front-leg load)

@@ -1,4 +1,4 @@
-"""The ankle spring and the forces that decide when it pushes (MODEL.md, "Phases" 2).
+"""The ankle spring and the forces that decide when it pushes (docs/model.md, "The pushoff event").
 
 The spring is enabled once ``-theta_s < trig``; pushoff starts when, enabled, the propulsive
 force beats the impeding one, ``F_p > F_i`` (then ``r'' > 0`` at ``r = 0``).

@@ -1,7 +1,7 @@
 """Single support, with the ankle spring latched (SS) or extending (SSP).
 
 State ``y = [theta_s, theta_s', r, r', theta_n, theta_n']``, stance length ``L = l + r``. In
-the epsilon-leg limit only the hip mass carries inertia (MODEL.md, "Phases" 1 and 3).
+the epsilon-leg limit only the hip mass carries inertia (docs/model.md, "Single support (SS)" and "Single-support pushoff (SSP)").
 
 SSP: the released spring pushes with ``F = k (r0 - r)``, which is also the stance load N:
 
