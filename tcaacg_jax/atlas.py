@@ -261,7 +261,8 @@ def to_dataset(result: dict, base, axes: dict):
     dims = tuple(axes)
     coords = {name: np.asarray(v, np.float64) for name, v in axes.items()}
     coords["component"] = ["theta_s_dot", "theta_n", "theta_n_dot"]
-    data = {name: (dims, result[name]) for name in OUTPUTS + ("attempts", "searched") if name != "q"}
+    # ``attempts`` and ``searched`` describe the sweep; a result put together otherwise may lack them.
+    data = {name: (dims, result[name]) for name in OUTPUTS + ("attempts", "searched") if name != "q" and name in result}
     data["fixed_point"] = (dims + ("component",), result["q"])
     attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
     attrs.update(

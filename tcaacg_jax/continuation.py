@@ -285,6 +285,10 @@ class Event:
     detail: str
     branch: int = 0
 
+    def __post_init__(self):
+        if self.type not in EVENT_TYPES:
+            raise ValueError(f"event type must be one of {EVENT_TYPES}, got {self.type!r}")
+
     def as_dict(self) -> dict:
         return {
             "type": self.type,

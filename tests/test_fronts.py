@@ -45,7 +45,7 @@ def test_compare_fronts_reads_cheaper_and_faster_fractions():
 @pytest.fixture(scope="module")
 def p2_attractor(p2, p2_gait):
     fields = {f: np.array([float(getattr(p2, f))]) for f in FIELDS}
-    return solve_chunk(np.asarray(p2_gait.q)[None], fields, "spring", 120)
+    return solve_chunk("continue", np.asarray(p2_gait.q)[None], np.array([1]), fields, fields, "spring", 120)
 
 
 def test_speed_and_mcot_of_a_period_one_gait_match_its_stride(p2, p2_attractor):
