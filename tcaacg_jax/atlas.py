@@ -285,6 +285,7 @@ def sweep(
     progress=True,
     log=None,
     executor: Executor | None = None,
+    search: bool = True,
 ):
     """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
     run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
@@ -294,7 +295,8 @@ def sweep(
     it, then points a quarter, a half and three quarters of the way out (basins are small, so
     the coarse search misses some walking points). ``workers > 1`` runs chunks in that many
     processes: those of ``executor`` if given (so several sweeps share its compiled programs),
-    else of a pool spawned for this sweep. ``log``: a callable for one-line messages."""
+    else of a pool spawned for this sweep. ``log``: a callable for one-line messages.
+    ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``)."""
     from .gait import find_gait
     from .params import Params
 
@@ -333,6 +335,7 @@ def sweep(
             executor=executor,
             store=store,
             progress=progress,
+            search=search,
         )
     finally:
         if own:

@@ -392,6 +392,7 @@ def _atlas(args):
         n_iter=args.iter,
         chunk_size=args.chunk,
         log=lambda line: print(line, file=sys.stderr),
+        search=not args.no_search,
     )
     kept = "" if args.store is None else f"; the chunks are kept in --store {args.store}: a rerun resumes from them"
     save_output("--output", args.output, ds.to_netcdf, note=kept)
@@ -622,6 +623,12 @@ def build_parser():
         "--iter", type=positive_int, default=120, help="map iterations before deciding the period (default 120)"
     )
     sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
+    sweep.add_argument(
+        "--no-search",
+        action="store_true",
+        help="skip the find_gait search at the points continuation leaves without a gait (faster on grids with "
+        "large regions without gaits; a gait walk finds there may then be missing)",
+    )
     sweep.set_defaults(run=_atlas)
 
     plot = sub.add_parser(
