@@ -21,6 +21,7 @@ of recomputing them (the waves are deterministic, so an interrupted sweep resume
 stopped).
 """
 
+import os
 from concurrent.futures import Executor, Future
 from pathlib import Path
 
@@ -66,11 +67,16 @@ def solve_chunk(
     (``attractor.continued_attractors``). ``kind == "search"``: ``find_gait`` at each walker
     (``qs``, ``periods``, ``sources`` unused), its gait then measured as a continued one from
     itself; ``found`` marks the walkers where it found one."""
+    import jax
     import jax.numpy as jnp
 
     from .attractor import continued_attractors
     from .params import Params
 
+    # A worker process of the command line shares its persistent compilation cache.
+    if os.environ.get("TCAACG_CACHE") and jax.config.jax_compilation_cache_dir != os.environ["TCAACG_CACHE"]:
+        jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     target = Params(mode=mode, **fields)
     if kind == "search":
         from .gait import find_gait

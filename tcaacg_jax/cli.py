@@ -24,8 +24,9 @@ def _enable_compilation_cache():
     equinox._errors.EQX_ON_ERROR = os.environ.setdefault("EQX_ON_ERROR", "nan")
     import jax
 
-    cache = Path(os.environ.get("TCAACG_CACHE", Path.home() / ".cache" / "tcaacg_jax" / "jax"))
-    jax.config.update("jax_compilation_cache_dir", str(cache))
+    # In the environment too: the atlas's spawned workers configure the same cache from it.
+    cache = os.environ.setdefault("TCAACG_CACHE", str(Path.home() / ".cache" / "tcaacg_jax" / "jax"))
+    jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
