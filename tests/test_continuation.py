@@ -155,3 +155,23 @@ def test_cli_continue_bad_flags_exit_2_with_one_line(argv, flag, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and flag in err
+
+
+def test_fold_turns_the_branch_back_onto_its_unstable_twin():
+    """Along r0 at theta_trig -0.3 the period-1 branch from r0 0.11 folds near r0 0.114 and comes
+    back to r0 0.11 on the other side: there the stable gait has an unstable twin."""
+    p = tc.Params(k=100.0, r0=0.11, trig=-0.3)
+    gait = tc.find_gait(p)
+    assert gait.status == "ok" and gait.period == 1
+    out = continue_branch(p, "r0", 0.16, q0=np.asarray(gait.fixed_point), switch=False)
+    branch = out.branches[0]
+    (fold,) = [e for e in branch.events if e.type == "fold"]
+    assert 0.112 < fold.value < 0.116
+    assert np.min(np.abs(fold.point.eigenvalues - 1)) < 1e-6
+    assert max(pt.value for pt in branch.points) <= fold.value + 1e-9  # it turns back there
+    assert branch.end["reason"] == "range_end" and branch.end["value"] == 0.11
+    first, last = branch.points[0], branch.points[-1]
+    assert first.stable and not last.stable  # the twin, at the same r0
+    assert np.max(np.abs(first.q - last.q)) > 1e-3
+    q_next, info = tc.poincare_map(jnp.asarray(last.q), p)
+    assert int(info.status) == tc.Status.OK and np.max(np.abs(np.asarray(q_next) - last.q)) < 1e-9
