@@ -30,7 +30,7 @@ N_ITER, DETECT_TOL, TOL, NEWTON_ITER, NEWTON_STEPS, PERIODS = 120, 1e-4, 1e-9, 8
 
 
 # ---------------------------------------------------------------- the scipy baseline search
-def _step(q, p):
+def step(q, p):
     out = reference_step(q, p, rtol=RTOL, atol=ATOL)
     return (out["q_next"], out) if out["status"] == "ok" else (None, out)
 
@@ -38,7 +38,7 @@ def _step(q, p):
 def _walk(q, p, n):
     states, infos = [np.asarray(q, float)], []
     for _ in range(n):
-        q_next, out = _step(states[-1], p)
+        q_next, out = step(states[-1], p)
         if q_next is None:
             return states, infos, False
         states.append(q_next)
@@ -48,14 +48,14 @@ def _walk(q, p, n):
 
 def _jacobian(q, p, h=1e-6):
     """Forward-difference Jacobian of one step (None if a perturbed step fails)."""
-    q0, _ = _step(q, p)
+    q0, _ = step(q, p)
     if q0 is None:
         return None
     columns = []
     for i in range(3):
         dq = np.zeros(3)
         dq[i] = h
-        qi, _ = _step(q + dq, p)
+        qi, _ = step(q + dq, p)
         if qi is None:
             return None
         columns.append((qi - q0) / h)
@@ -70,7 +70,7 @@ def scipy_attractor(q0, p):
     q = np.asarray(q0, float)
     res = None
     for _ in range(NEWTON_ITER):
-        q1, _ = _step(q, p)
+        q1, _ = step(q, p)
         jac = _jacobian(q, p)
         if q1 is None or jac is None:
             break
@@ -79,14 +79,14 @@ def scipy_attractor(q0, p):
             break
         dq = np.linalg.solve(jac - np.eye(3), -res)
         for scale in (1, 1 / 2, 1 / 4, 1 / 8, 1 / 16):
-            trial, _ = _step(q + scale * dq, p)
+            trial, _ = step(q + scale * dq, p)
             if trial is not None and np.max(np.abs(trial - q - scale * dq)) < np.max(np.abs(res)):
                 q = q + scale * dq
                 break
         else:
             break
     jac = _jacobian(q, p)
-    converged = res is not None and jac is not None and np.max(np.abs(_step(q, p)[0] - q)) <= TOL
+    converged = res is not None and jac is not None and np.max(np.abs(step(q, p)[0] - q)) <= TOL
     if converged and np.max(np.abs(np.linalg.eigvals(jac))) < 1:
         return "ok", 1
     centre = q if converged else np.asarray(q0, float)

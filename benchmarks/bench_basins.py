@@ -39,10 +39,10 @@ def main():
     ds = xr.load_dataset(args.atlas)
 
     import tcaacg_jax as tc
-    from tcaacg_jax.atlas import FIELDS
-    from tcaacg_jax.basin_plots import plot_basins
-    from tcaacg_jax.basins import atlas_basins, basins_batch
-    from tcaacg_jax.figures import paper_points, stable_mask
+    from tcaacg_jax.analysis.atlas import FIELDS, stable_mask
+    from tcaacg_jax.analysis.basins import atlas_basins, basins_batch
+    from tcaacg_jax.paper.samples import paper_points
+    from tcaacg_jax.plots.basins import plot_basins
 
     stable = np.argwhere(stable_mask(ds))
     print(f"atlas {args.atlas}: {ds['status'].shape}, {len(stable)} stable gaits")

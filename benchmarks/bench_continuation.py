@@ -33,7 +33,7 @@ def main():
 
     import tcaacg_jax as tc
     from tcaacg_jax import continuation
-    from tcaacg_jax.atlas import atlas
+    from tcaacg_jax.analysis.atlas import atlas
 
     calls = {"n": 0}
     correct = continuation._Tracer.correct

@@ -2,7 +2,7 @@
 
 The period-1 branch of k = 100 along r0 at trig = -0.19 doubles at r0 ~ 0.0659 and ~ 0.0826;
 each doubling is continued in (r0, trig) over the whole Fig. 3 range (r0 0..0.16 m, trig
--0.6..0.3 rad) with ``tcaacg_jax.curves.bifurcation_curve``: wall time, points and
+-0.6..0.3 rad) with ``tcaacg_jax.analysis.curves.bifurcation_curve``: wall time, points and
 evaluations of H and DH (one forward-over-forward map Jacobian each), first with the compile
 and then again with the program compiled. Against it, in the same run: ``attractors_batch``
 (what the atlas runs at every grid point) on a random sample of ``--sample`` grid points of
@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import tcaacg_jax as tc
-from tcaacg_jax.continuation import continue_branch
-from tcaacg_jax.curves import bifurcation_curve
-from tcaacg_jax.gait import default_start
+from tcaacg_jax.analysis.continuation import continue_branch
+from tcaacg_jax.analysis.curves import bifurcation_curve
+from tcaacg_jax.analysis.gait import default_start
 
 R0, TRIG = (0.0, 0.16), (-0.6, 0.3)  # Fig. 3
 LINE = {"k": 100.0, "r0": 0.05, "trig": -0.19}

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tcaacg_jax as tc
-from tcaacg_jax.plotting import plot_stride
+from tcaacg_jax.plots.stride import plot_stride
 
 
 def main():

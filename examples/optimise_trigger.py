@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 import tcaacg_jax as tc
-from tcaacg_jax.optimise import OPT_STATUS_NAMES, OptimiseSettings, OptStatus, optimise
+from tcaacg_jax.analysis.optimisation import OPT_STATUS_NAMES, OptimiseSettings, OptStatus, optimise
 
 MARGIN = 0.05
 R0 = 0.11

@@ -9,8 +9,9 @@ import sys
 import numpy as np
 import xarray as xr
 
-from tcaacg_jax.figures import paper_numbers, paper_points, stable_mask
-from tcaacg_jax.status import PushoffClass
+from tcaacg_jax.analysis.atlas import stable_mask
+from tcaacg_jax.model.status import PushoffClass
+from tcaacg_jax.paper.samples import paper_numbers, paper_points
 
 
 def intervals(x, mask) -> str:

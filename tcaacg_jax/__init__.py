@@ -1,27 +1,37 @@
 """tcaacg_jax: the triggering-controlled ankle-actuated compass gait walker in JAX."""
 
+from importlib.metadata import version
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from .atlas import sweep, to_dataset  # noqa: E402
-from .attractor import Attractor, attractor, attractors_batch  # noqa: E402
-from .basins import Basin, atlas_basins, basin_lengths, basin_slice, basins_batch  # noqa: E402
-from .continuation import Continuation, ContinuationSettings, continue_branch  # noqa: E402
-from .energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
-from .gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
-from .heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
-from .optimise import OPT_STATUS_NAMES, Evaluation, OptimiseSettings, Optimum, OptStatus, evaluate, optimise  # noqa: E402
-from .paper_figures import make_figures  # noqa: E402
-from .params import MODES, Params  # noqa: E402
-from .pareto import compare_fronts, pareto_front, stable_gaits  # noqa: E402
-from .poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
-from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
-from .simulate import Stride, simulate, stride  # noqa: E402
-from .solver import SolverConfig  # noqa: E402
-from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, status_name  # noqa: E402
+from .analysis.atlas import sweep, to_dataset  # noqa: E402
+from .analysis.attractors import Attractor, attractor, attractors_batch  # noqa: E402
+from .analysis.basins import Basin, atlas_basins, basin_lengths, basin_slice, basins_batch  # noqa: E402
+from .analysis.continuation import Continuation, ContinuationSettings, continue_branch  # noqa: E402
+from .analysis.gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
+from .analysis.optimisation import (  # noqa: E402
+    OPT_STATUS_NAMES,
+    Evaluation,
+    OptimiseSettings,
+    Optimum,
+    OptStatus,
+    evaluate,
+    optimise,
+)
+from .analysis.pareto import compare_fronts, pareto_front, stable_gaits  # noqa: E402
+from .analysis.sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
+from .hybrid.poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
+from .hybrid.solver import SolverConfig  # noqa: E402
+from .hybrid.trajectory import Stride, simulate, stride  # noqa: E402
+from .model.energy import double_support_energy, hip_energy, single_support_energy  # noqa: E402
+from .model.heel_strike import heel_strike, impulsive_pushoff, post_collision_spring_rate  # noqa: E402
+from .model.params import MODES, Params  # noqa: E402
+from .model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, status_name  # noqa: E402
+from .paper.figures import make_figures  # noqa: E402
 
-__version__ = "0.1.0"
+__version__ = version("tcaacg_jax")
 
 __all__ = [
     "Attractor",

@@ -10,8 +10,9 @@ import tempfile
 from pathlib import Path
 
 
-def _enable_compilation_cache():
-    """JAX's persistent compilation cache for the command line, with Equinox's runtime checks as NaNs.
+def _configure_process():
+    """The command line's process settings: JAX's persistent compilation cache, Equinox's runtime
+    checks as NaNs, and matplotlib's file-only backend (the library itself never picks one).
 
     Equinox's checks (``eqx.error_if``) are host callbacks, which that cache cannot hold; as NaNs
     it can. Equinox reads ``EQX_ON_ERROR`` once, when it is imported, and importing this module
@@ -28,6 +29,8 @@ def _enable_compilation_cache():
     cache = os.environ.setdefault("TCAACG_CACHE", str(Path.home() / ".cache" / "tcaacg_jax" / "jax"))
     jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    # Figures go to files: no window, no display needed (a user's MPLBACKEND wins).
+    os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 # ----- checking what the user gave, before any computation ------------------------------------------
@@ -105,7 +108,7 @@ def check_q0(q0, params, flag="--q0"):
         return None
     import numpy as np
 
-    from .poincare import check_state
+    from .hybrid.poincare import check_state
 
     try:
         check_state(np.asarray(q0), params)
@@ -308,7 +311,7 @@ def _params(args):
 
 def checked_params(mode, values):
     """``Params(mode=mode, **values)``, a value out of range reported as a CliError naming its flag."""
-    from .params import Params
+    from .model.params import Params
 
     try:
         return Params(mode=mode, **values)
@@ -321,8 +324,8 @@ def checked_params(mode, values):
 def _walk(args):
     import numpy as np
 
-    from .gait import find_gait
-    from .simulate import stride
+    from .analysis.gait import find_gait
+    from .hybrid.trajectory import stride
 
     if args.plot:
         check_figure_path("--plot", args.plot)
@@ -338,7 +341,7 @@ def _walk(args):
         if gait.status != "ok":
             print(f"no gait: nothing to plot to {args.plot}", file=sys.stderr)
         else:
-            from .plotting import plot_stride
+            from .plots.stride import plot_stride
 
             s = stride(np.array(gait.fixed_point), params)
             title = f"k={float(params.k):g} N/m, r0={float(params.r0):g} m, trig={float(params.trig):g} rad ({gait.pushoff_class})"
@@ -369,7 +372,7 @@ DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
 def _atlas(args):
     import numpy as np
 
-    from .atlas import sweep
+    from .analysis.atlas import sweep
 
     check_output_path("--output", args.output)
     if args.store is not None:
@@ -403,8 +406,8 @@ def _atlas(args):
 
 
 def _plot(args):
-    from .figures import fig3_samples, paper_points
-    from .plotting import plot_atlas, plot_metric
+    from .paper.samples import fig3_samples, paper_points
+    from .plots.atlas import plot_atlas, plot_metric
 
     ds = load_atlas("atlas", args.atlas)
     check_figure_path("--output", args.output)
@@ -435,7 +438,7 @@ def load_curves(flag, path):
 
 
 def _figures(args):
-    from .paper_figures import make_figures
+    from .paper.figures import make_figures
 
     check_folder("--out", args.out)
     given = {name: getattr(args, f"atlas_{name}") for name in ("k100", "k300", "impulsive", "basins_k100")}
@@ -474,8 +477,8 @@ def _parse_bounds(text, fields):
 def _optimise(args):
     import numpy as np
 
-    from .gait import find_gait
-    from .optimise import OptimiseSettings, OptStatus, optimise
+    from .analysis.gait import find_gait
+    from .analysis.optimisation import OptimiseSettings, OptStatus, optimise
 
     vary = tuple(v.strip() for v in args.vary.split(","))
     fields = [field for field, _ in PARAM_FLAGS.values()]
@@ -530,7 +533,7 @@ def _optimise(args):
 
 
 def _continue(args):
-    from .continuation import continue_branch
+    from .analysis.continuation import continue_branch
 
     fields = [field for field, _ in PARAM_FLAGS.values()]
     if args.along not in fields:
@@ -563,7 +566,7 @@ def _continue(args):
     result = continue_branch(params, args.along, args.stop, q0=q0, period=args.period, switch=not args.no_switch)
     two = None
     if args.two_param is not None:
-        from .curves import continue_two_param
+        from .analysis.curves import continue_two_param
 
         two = continue_two_param(params, result, args.two_param, args.start2, args.stop2)
     if args.json:
@@ -585,7 +588,7 @@ def _continue(args):
         for line in two.summary() if two is not None else ():
             print(line)
     if args.plot:
-        from .plotting import plot_bifurcation
+        from .plots.bifurcation import plot_bifurcation
 
         save_output("--plot", args.plot, lambda name: plot_bifurcation(result, path=name))
         if not args.json:
@@ -765,7 +768,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser().parse_args(_join_negative_values(argv))
-        _enable_compilation_cache()
+        _configure_process()
         return args.run(args)
     except (CliError, ValueError) as err:
         print("tcaacg: error: " + " ".join(str(err).split()), file=sys.stderr)

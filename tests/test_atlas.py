@@ -6,7 +6,7 @@ import pytest
 from conftest import P2
 
 import tcaacg_jax as tc
-from tcaacg_jax.atlas import InProcessExecutor, atlas, to_dataset
+from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, to_dataset
 
 AXES = {"r0": np.array([0.105, 0.11, 0.115]), "trig": np.array([-0.3, -0.25, -0.2, 0.6])}
 
@@ -91,7 +91,7 @@ def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
 def test_paper_numbers_read_the_atlas_by_the_papers_definitions():
     import xarray as xr
 
-    from tcaacg_jax.figures import paper_numbers
+    from tcaacg_jax.paper.samples import paper_numbers
 
     r0, trig = np.array([0.07, 0.08, 0.11, 0.14]), np.array([-0.45, -0.35, -0.19])
     status = np.zeros((4, 3), int)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
-from tcaacg_jax.atlas import atlas
+from tcaacg_jax.analysis.atlas import atlas
 
 LINES = {
     "r0 at trig -0.19": ({"r0": np.linspace(0.02, 0.14, 7)}, dict(k=100.0, trig=-0.19), "spring"),

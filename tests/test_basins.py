@@ -13,9 +13,8 @@ import pytest
 from conftest import P2
 
 import tcaacg_jax as tc
-from tcaacg_jax.atlas import OUTPUTS, to_dataset
-from tcaacg_jax.basin_plots import plot_basin_slice, plot_basins
-from tcaacg_jax.basins import (
+from tcaacg_jax.analysis.atlas import OUTPUTS, to_dataset
+from tcaacg_jax.analysis.basins import (
     NOT_BACK,
     RETURNED,
     SCALE,
@@ -26,6 +25,7 @@ from tcaacg_jax.basins import (
     basins_batch,
     perturbations,
 )
+from tcaacg_jax.plots.basins import plot_basin_slice, plot_basins
 
 N = 11
 WIDE = (0.5, 0.025, 8.0)  # theta_s' over +-0.5 rad/s: -0.5 stops the stance leg before the apex

@@ -151,13 +151,13 @@ def no_computation(monkeypatch):
         raise AssertionError("computation started before the input was checked")
 
     for module, name in [
-        ("gait", "find_gait"),
-        ("atlas", "sweep"),
-        ("paper_figures", "make_figures"),
-        ("optimise", "optimise"),
-        ("figures", "fig3_samples"),
-        ("plotting", "plot_atlas"),
-        ("plotting", "plot_metric"),
+        ("analysis.gait", "find_gait"),
+        ("analysis.atlas", "sweep"),
+        ("paper.figures", "make_figures"),
+        ("analysis.optimisation", "optimise"),
+        ("paper.samples", "fig3_samples"),
+        ("plots.atlas", "plot_atlas"),
+        ("plots.atlas", "plot_metric"),
     ]:
         monkeypatch.setattr(importlib.import_module(f"tcaacg_jax.{module}"), name, forbidden)
 

@@ -11,8 +11,8 @@ import pytest
 from conftest import GARCIA
 
 import tcaacg_jax as tc
+from tcaacg_jax.analysis.continuation import ContinuationSettings, continue_branch
 from tcaacg_jax.cli import main
-from tcaacg_jax.continuation import ContinuationSettings, continue_branch
 
 R0_LINE = dict(k=100.0, trig=-0.19)
 

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
-from tcaacg_jax.continuation import _correct_jit, continue_branch
-from tcaacg_jax.curves import bifurcation_curve, continue_two_param, plot_boundaries
-from tcaacg_jax.poincare import DEFAULT_CONFIG
+from tcaacg_jax.analysis.continuation import _correct_jit, continue_branch
+from tcaacg_jax.analysis.curves import bifurcation_curve, continue_two_param
+from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
+from tcaacg_jax.plots.bifurcation import plot_boundaries
 
 LINE = {"k": 100.0, "r0": 0.05, "trig": -0.19}
 # find_gait's period-1 fixed point at r0 = 0.05 (to 7 digits; continue_branch refines it).

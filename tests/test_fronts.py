@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tcaacg_jax as tc
-from tcaacg_jax.atlas import FIELDS, atlas, solve_chunk, to_dataset
-from tcaacg_jax.pareto import compare_fronts, pareto_front, stable_gaits
+from tcaacg_jax.analysis.atlas import FIELDS, atlas, solve_chunk, to_dataset
+from tcaacg_jax.analysis.pareto import compare_fronts, pareto_front, stable_gaits
 
 
 def _dominated(speed, mcot, i):
@@ -96,7 +96,7 @@ def test_impulsive_atlas_gaits_balance_energy_and_form_a_front(impulsive_atlas):
 def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, impulsive_atlas):
     import json
 
-    from tcaacg_jax.paper_figures import make_figures
+    from tcaacg_jax.paper.figures import make_figures
 
     tiny = {
         "k100": {"r0": (0.105, 0.115, 3), "trig": (-0.27, -0.23, 3)},

@@ -1,4 +1,4 @@
-"""Gradient-based design (``optimise.py``): from a poor start the optimiser reaches the
+"""Gradient-based design (``analysis/optimisation.py``): from a poor start the optimiser reaches the
 fastest gait that meets an mCoT cap, at least as fast as every gait of a brute-force scan
 that meets it; a start without a gait and a cap no gait meets end with a clear status; and
 ``tcaacg optimise`` prints the same optimum.
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
+from tcaacg_jax.analysis.optimisation import OptimiseSettings, OptStatus, evaluate, optimise, walks
 from tcaacg_jax.cli import main
-from tcaacg_jax.optimise import OptimiseSettings, OptStatus, evaluate, optimise, walks
 
 R0 = 0.11  # [m], k = 100 N/m: the walking range of trig is about [-0.42, -0.15] (atlas)
 CAP = 0.068  # mCoT cap: binding (the unconstrained fastest gait, p2, has mCoT 0.0682)

@@ -7,7 +7,7 @@ import pytest
 from conftest import P2
 
 import tcaacg_jax as tc
-from tcaacg_jax.liftoff import stance_start
+from tcaacg_jax.model.liftoff import stance_start
 
 
 @pytest.fixture(scope="module")
@@ -54,9 +54,9 @@ def test_post_collision_pushoff_velocity_is_eq3(p2):
     assert bool(fp.converged)
     _, info = tc.poincare_map(fp.q, p)
     assert int(info.pushoff_class) == tc.PushoffClass.NONE
-    from tcaacg_jax.poincare import _step
+    from tcaacg_jax.hybrid.poincare import step
 
-    _, _, record = _step(fp.q, p, tc.SolverConfig())
+    _, _, record = step(fp.q, p, tc.SolverConfig())
     y = record.strike_state
     assert float(y[2]) == 0.0 and float(y[3]) == 0.0
     hit = tc.heel_strike(y, p, extending=jnp.asarray(False))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
-from tcaacg_jax.sensitivity import Smoothness, gait_fixed_point, gait_metrics
+from tcaacg_jax.analysis.sensitivity import Smoothness, gait_fixed_point, gait_metrics
 
 # Tight tolerances so that finite differences of re-solved fixed points resolve 1e-6 relative.
 TIGHT = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)

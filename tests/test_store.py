@@ -1,4 +1,4 @@
-"""The chunk store (``tcaacg_jax.store``): atomic writes, checked reads, concurrent writers."""
+"""The chunk store (``tcaacg_jax.analysis.store``): atomic writes, checked reads, concurrent writers."""
 
 import multiprocessing
 import os
@@ -6,8 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from tcaacg_jax.solver import SolverConfig
-from tcaacg_jax.store import CHECKSUM, load_chunk, save_chunk, store_key
+from tcaacg_jax.analysis.store import CHECKSUM, load_chunk, save_chunk, store_key
+from tcaacg_jax.hybrid.solver import SolverConfig
 
 KEYS = ("status", "q", "speed")
 

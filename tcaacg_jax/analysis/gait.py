@@ -16,12 +16,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .events import time_scale
-from .liftoff import min_swing_angle
-from .poincare import DEFAULT_CONFIG, _step
-from .simulate import simulate
-from .solver import SolverConfig
-from .status import PUSHOFF_CLASS_NAMES, Status
+from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.solver import SolverConfig
+from ..hybrid.trajectory import simulate
+from ..model.guards import time_scale
+from ..model.liftoff import min_swing_angle
+from ..model.status import PUSHOFF_CLASS_NAMES, Status
 
 PERIODS = (1, 2, 4, 8)
 
@@ -50,7 +50,7 @@ def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
 
     def one(carry, _):
         q, status = carry
-        q_next, info, _ = _step(q, params, config)
+        q_next, info, _ = step(q, params, config)
         status = jnp.where(status == Status.OK, info.status, status)
         return (q_next, status), (q, info)
 
@@ -138,7 +138,7 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     little. Returns the last ``keep`` states ``(keep, 3)`` (oldest first; the last row is the
     last good state), the StepInfo of the first ``keep`` steps (rows past the last step are
     zero) and the status (OK, or the failure's)."""
-    info_shape = jax.eval_shape(lambda q: _step(q, params, config)[1], q)
+    info_shape = jax.eval_shape(lambda q: step(q, params, config)[1], q)
     infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
 
     def settled(i, states):
@@ -153,7 +153,7 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
 
     def body(c):
         i, q, states, infos, _ = c
-        q_next, info, _ = _step(q, params, config)
+        q_next, info, _ = step(q, params, config)
         ok = info.status == Status.OK
         q = jnp.where(ok, q_next, q)
         states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)

@@ -7,8 +7,8 @@ along gravity of a point at ``L u(theta)`` is ``L cos(theta + gamma)``. The spri
 
 import jax.numpy as jnp
 
+from .double_support import rear_leg
 from .geometry import hip_velocity
-from .phases.double_support import rear_leg
 
 
 def hip_energy(theta, dtheta, length, p):

@@ -78,11 +78,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .params import Params
-from .poincare import DEFAULT_CONFIG
+from ..hybrid.poincare import DEFAULT_CONFIG
+from ..hybrid.solver import SolverConfig
+from ..model.params import Params
+from ..model.status import Status
 from .sensitivity import PARAMETER_FIELDS, SMOOTHNESS_NAMES, GaitMetrics, gait_metrics
-from .solver import SolverConfig
-from .status import Status
 
 OBJECTIVES = ("speed", "mcot")
 

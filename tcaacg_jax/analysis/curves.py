@@ -65,12 +65,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.poincare import DEFAULT_CONFIG
+from ..hybrid.solver import SolverConfig
+from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .continuation import Continuation, Event
 from .gait import orbit_steps
-from .poincare import DEFAULT_CONFIG
 from .sensitivity import PARAMETER_FIELDS
-from .solver import SolverConfig
-from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 
 CURVE_TYPES = {"period_doubling": 1.0, "fold": -1.0}
 """The curve types and their sigma (``A + sigma I`` singular)."""
@@ -556,26 +556,3 @@ def continue_two_param(
             continue
         curves.append(bifurcation_curve(params, event, field1, range1, field2, range2, config, settings))
     return TwoParameter(field1, field2, tuple(map(float, range1)), tuple(map(float, range2)), curves, skipped)
-
-
-def plot_boundaries(ax, curves, x: str = "r0", y: str = "trig"):
-    """Draw ``curves`` (``BifurcationCurve``s or their dicts, or a ``TwoParameter``) on ``ax`` with the field
-    ``x`` along x and ``y`` along y (Fig. 3: r0 [m], trig [rad]), solid lines, labelled "PD"
-    (black) and "fold" (dark red) once each. Returns ``ax``."""
-    curves = curves.curves if isinstance(curves, TwoParameter) else curves
-    colours = {"period_doubling": "k", "fold": "darkred"}
-    shown = set()
-    for c in curves:
-        # A curve, or its ``as_dict()`` (as ``tcaacg continue --two-param --json`` prints it).
-        kind, fields, v = (
-            (c["type"], c["fields"], np.array([pt["values"] for pt in c["points"]]).reshape(-1, 2))
-            if isinstance(c, dict)
-            else (c.type, [c.field1, c.field2], c.values())
-        )
-        if not len(v) or set(fields) != {x, y}:
-            continue
-        v = v if fields[0] == x else v[:, ::-1]
-        label = LABELS[kind] if kind not in shown else None
-        ax.plot(v[:, 0], v[:, 1], "-", color=colours[kind], lw=1.4, label=label)
-        shown.add(kind)
-    return ax

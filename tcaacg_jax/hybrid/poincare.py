@@ -1,14 +1,14 @@
 """The Poincare map of the walker: one step, liftoff to liftoff.
 
 ``G(q) = q+`` with ``q = [theta_s', theta_n, theta_n']`` at liftoff (docs/model.md, "Liftoff and the Poincaré section").
-A step is: single support with pushoff (``stance.py``) -> heel strike (``heel_strike.py``)
--> double support (``phases/double_support.py``, skipped for rigid legs) -> liftoff
-(``liftoff.py``). The map is a pure function of (q, params): it jits, vmaps over states and
+A step is: single support with pushoff (``stance.py``) -> heel strike (``model/heel_strike.py``)
+-> double support (``model/double_support.py``, skipped for rigid legs) -> liftoff
+(``model/liftoff.py``). The map is a pure function of (q, params): it jits, vmaps over states and
 parameters together, and differentiates in forward and reverse mode.
 
 With the default ``SolverConfig(adjoint="forward")`` the solves use ``diffrax.ForwardMode``,
 which JAX cannot transpose (reverse mode through ``lax.while_loop``). The public map
-(``poincare_map``, ``map_batch``, and ``simulate`` in ``simulate.py``) therefore carries a
+(``poincare_map``, ``map_batch``, and ``simulate`` in ``trajectory.py``) therefore carries a
 custom JVP rule (``step_forward``): it computes the Jacobian with respect to the inputs that
 have tangents in forward mode and returns ``J @ tangent``. That tangent map is linear in the
 tangent and everything else depends on the primals only, so JAX can transpose it: ``jax.grad``,
@@ -16,7 +16,7 @@ tangent and everything else depends on the primals only, so JAX can transpose it
 (one forward-mode pass per input component); a single ``jax.jvp`` now costs one pass per
 component of the inputs that carry tangents, rather than one. ``adjoint="reverse"`` (``RecursiveCheckpointAdjoint``)
 differentiates the solves in reverse mode directly instead. The internal paths (Newton,
-attractors, the atlas) call ``_step`` and differentiate it in forward mode themselves.
+attractors, the atlas) call ``step`` and differentiate it in forward mode themselves.
 """
 
 import functools
@@ -30,14 +30,14 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 from jax.flatten_util import ravel_pytree
 
-from . import events
-from .heel_strike import heel_strike
-from .liftoff import liftoff_state, min_swing_angle, stance_start
-from .params import Params
-from .phases.double_support import double_support_field
+from ..model import guards
+from ..model.double_support import double_support_field
+from ..model.heel_strike import heel_strike
+from ..model.liftoff import liftoff_state, min_swing_angle, stance_start
+from ..model.params import Params
+from ..model.status import PushoffClass, Status
 from .solver import SolverConfig
 from .stance import Segment, single_support
-from .status import PushoffClass, Status
 
 DEFAULT_CONFIG = SolverConfig()
 
@@ -89,14 +89,14 @@ class StepRecord(NamedTuple):
 def _double_support_guard(t, z, args):
     p, d = args
     return jnp.minimum(
-        jnp.minimum(events.liftoff_guard(z, d, p), events.rear_stop_guard(z, d, p)),
-        events.front_load_guard(z, d, p),
+        jnp.minimum(guards.liftoff_guard(z, d, p), guards.rear_stop_guard(z, d, p)),
+        guards.front_load_guard(z, d, p),
     )
 
 
-def _step(q, p: Params, config: SolverConfig):
+def step(q, p: Params, config: SolverConfig):
     """One step with its record: ``(q_next, StepInfo, StepRecord)``. Pure and traceable."""
-    t_max = config.max_step_time * events.time_scale(p)
+    t_max = config.max_step_time * guards.time_scale(p)
     y0, valid = stance_start(q, p)
     stance, segments = single_support(y0, p, config, t_max, done=~valid)
     status = jnp.where(
@@ -108,7 +108,7 @@ def _step(q, p: Params, config: SolverConfig):
     status = jnp.where(struck & hit.stall, Status.STALL, status)
     # A front leg already in tension when double support would begin: the walker takes off.
     status = jnp.where(
-        (status == Status.OK) & (p.r0_eff > 0) & (events.front_load_guard(hit.z, hit.d, p) <= 0), Status.FLIGHT, status
+        (status == Status.OK) & (p.r0_eff > 0) & (guards.front_load_guard(hit.z, hit.d, p) <= 0), Status.FLIGHT, status
     )
     in_ds = (status == Status.OK) & (p.r0_eff > 0)
 
@@ -124,14 +124,14 @@ def _step(q, p: Params, config: SolverConfig):
     )
     t_lift, z_lift = sol.ts[-1], sol.ys[-1]
     happened = sol.result == diffrax.RESULTS.event_occurred
-    guards = jnp.stack(
+    values = jnp.stack(
         [
-            events.liftoff_guard(z_lift, hit.d, p),
-            events.rear_stop_guard(z_lift, hit.d, p),
-            events.front_load_guard(z_lift, hit.d, p),
+            guards.liftoff_guard(z_lift, hit.d, p),
+            guards.rear_stop_guard(z_lift, hit.d, p),
+            guards.front_load_guard(z_lift, hit.d, p),
         ]
     )
-    which = jnp.argmin(guards)
+    which = jnp.argmin(values)
     ds_status = jnp.select(
         [~jnp.all(jnp.isfinite(z_lift)), sol.result == diffrax.RESULTS.successful, ~happened, which == 1, which == 2],
         [Status.NONFINITE, Status.STALL, Status.SOLVER, Status.STALL, Status.FLIGHT],
@@ -188,8 +188,8 @@ def _step(q, p: Params, config: SolverConfig):
 
 
 @eqx.filter_jit
-def _map_jit(q, p, config):
-    q_next, info, _ = _step(q, p, config)
+def map_step(q, p, config):
+    q_next, info, _ = step(q, p, config)
     return q_next, info
 
 
@@ -235,7 +235,7 @@ def step_forward(fn, config: SolverConfig):
 @eqx.filter_jit
 def _map_public(q, p, config):
     """The map as the public functions differentiate it (``step_forward``)."""
-    return step_forward(_map_jit, config)(q, p)
+    return step_forward(map_step, config)(q, p)
 
 
 def check_state(q, p: Params) -> None:
@@ -293,6 +293,6 @@ def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: 
     size = min(chunk, n)
     pad = -n % size  # pad with copies of the first member: one chunk shape, one compile
     padded = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), (qs, params))
-    step = step_forward(_map_jit, config)
-    out = jax.lax.map(lambda a: step(a[0], a[1]), padded, batch_size=size)
+    advance = step_forward(map_step, config)
+    out = jax.lax.map(lambda a: advance(a[0], a[1]), padded, batch_size=size)
     return jax.tree_util.tree_map(lambda x: x[:n], out)

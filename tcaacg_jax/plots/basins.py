@@ -1,17 +1,15 @@
-"""Basin figures with matplotlib (Agg backend): the paper's Fig. 5 over an atlas, and 2-D
+"""Basin figures: the paper's Fig. 5 over an atlas, and 2-D
 basin slices of one gait (``basins.py`` computes both)."""
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.patches import Patch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-
-from .basins import NOT_BACK, RETURNED, SCALE, VARIABLES  # noqa: E402
-from .figures import stable_mask  # noqa: E402
-from .status import STATUS_NAMES  # noqa: E402
+from ..analysis.atlas import stable_mask
+from ..analysis.basins import NOT_BACK, RETURNED, SCALE, VARIABLES
+from ..model.status import STATUS_NAMES
+from .common import finish
 
 COORD_LABELS = (r"$\dot\theta_s$ [rad/s]", r"$\theta_n$ [rad]", r"$\dot\theta_n$ [rad/s]")
 COORD_SYMBOLS = (r"$\dot\theta_s$", r"$\theta_n$", r"$\dot\theta_n$")
@@ -30,7 +28,7 @@ def _point_xy(ds, where):
 def plot_basins(ds, points: dict | None = None, path=None):
     """Paper Fig. 5: the scaled basin lengths (``basins.atlas_basins``) along theta_s',
     theta_n, theta_n', one panel each, over the atlas's two swept coordinates (the first on x,
-    as in ``plotting.plot_atlas``), on the computed sub-grid, on one colour scale; the
+    as in ``plots.atlas.plot_atlas``), on the computed sub-grid, on one colour scale; the
     boundary of the stable region of the full atlas in black (white inside it: not computed
     or, outside, no stable gait). ``points``: ``{name: (x, y)}`` in coordinate values, or
     ``{name: (i, j)}`` grid indices (ints), marked on every panel. Returns the figure."""
@@ -64,10 +62,7 @@ def plot_basins(ds, points: dict | None = None, path=None):
         f"n = {a.get('n', '')} perturbations per coordinate, every {sx} x {sy} grid point)",
         fontsize=10,
     )
-    if path is not None:
-        fig.savefig(path, dpi=150)
-        plt.close(fig)
-    return fig
+    return finish(fig, path)
 
 
 def plot_basin_slice(codes, axes_values, coords, path=None, title: str = ""):
@@ -94,7 +89,4 @@ def plot_basin_slice(codes, axes_values, coords, path=None, title: str = ""):
     ax.set_ylabel(COORD_LABELS[coords[1]])
     returned = float(np.mean(codes == RETURNED))
     ax.set_title(title or f"basin slice ({returned:.1%} of the starts return)", fontsize=10)
-    if path is not None:
-        fig.savefig(path, dpi=150)
-        plt.close(fig)
-    return fig
+    return finish(fig, path)

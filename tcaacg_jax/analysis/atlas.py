@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.params import Params
+from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .sensitivity import PARAMETER_FIELDS as FIELDS
-from .status import Status
 from .store import load_chunk, save_chunk, store_key
 
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
@@ -70,8 +71,7 @@ def solve_chunk(
     import jax
     import jax.numpy as jnp
 
-    from .attractor import continued_attractors
-    from .params import Params
+    from .attractors import continued_attractors
 
     # A worker process of the command line shares its persistent compilation cache.
     if os.environ.get("TCAACG_CACHE") and jax.config.jax_compilation_cache_dir != os.environ["TCAACG_CACHE"]:
@@ -259,10 +259,9 @@ def to_dataset(result: dict, base, axes: dict):
     """The atlas as a labelled ``xarray.Dataset``: one coordinate per swept parameter, a
     ``component`` dimension for the fixed point [theta_s', theta_n, theta_n'], and the walker's
     other parameters and the package version in its attributes."""
-    import xarray as xr
+    from importlib.metadata import version
 
-    from . import __version__
-    from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES
+    import xarray as xr
 
     dims = tuple(axes)
     coords = {name: np.asarray(v, np.float64) for name, v in axes.items()}
@@ -273,7 +272,7 @@ def to_dataset(result: dict, base, axes: dict):
     attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
     attrs.update(
         mode=base.mode,
-        tcaacg_jax_version=__version__,
+        tcaacg_jax_version=version("tcaacg_jax"),
         status_names=",".join(STATUS_NAMES),
         pushoff_class_names=",".join(PUSHOFF_CLASS_NAMES),
     )
@@ -304,7 +303,6 @@ def sweep(
     else of a pool spawned for this sweep. ``log``: a callable for one-line messages.
     ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``)."""
     from .gait import find_gait
-    from .params import Params
 
     scalars = dict(scalars or {})
     names = list(axes)
@@ -347,6 +345,19 @@ def sweep(
         if own:
             executor.shutdown()
     return to_dataset(result, base, axes)
+
+
+def point_params(ds, index: tuple) -> Params:
+    """The walker at grid ``index`` of an atlas dataset (swept coordinates + attributes)."""
+    dims = ds["status"].dims
+    values = {f: float(ds.attrs[f]) for f in FIELDS if f in ds.attrs}
+    values.update({d: float(ds[d].values[i]) for d, i in zip(dims, index)})
+    return Params(mode=ds.attrs.get("mode", "spring"), **values)
+
+
+def stable_mask(ds) -> np.ndarray:
+    """Grid points with a stable gait of any period (status OK, lambda_max < 1)."""
+    return (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1)
 
 
 def process_pool(workers: int) -> Executor:

@@ -8,7 +8,7 @@ each speed.
 
 import numpy as np
 
-from .figures import stable_mask
+from .atlas import stable_mask
 
 
 def pareto_front(speed, mcot) -> np.ndarray:

@@ -139,12 +139,11 @@ def store_key(spec: dict, config=None) -> str:
     settings or code is never read as this sweep's results."""
     from importlib.metadata import version
 
-    from . import __version__
-    from .poincare import DEFAULT_CONFIG
+    from ..hybrid.poincare import DEFAULT_CONFIG
 
     full = {
         **spec,
         "solver_settings": solver_settings(DEFAULT_CONFIG if config is None else config),
-        "versions": {"tcaacg_jax": __version__, **{lib: version(lib) for lib in ("jax", "diffrax", "equinox")}},
+        "versions": {lib: version(lib) for lib in ("tcaacg_jax", "jax", "diffrax", "equinox")},
     }
     return hashlib.sha1(json.dumps(full, sort_keys=True).encode()).hexdigest()[:12]

@@ -9,8 +9,8 @@ section only for ``theta_n >= arccos(l / (l + r0))``.
 
 import jax.numpy as jnp
 
+from .double_support import rear_leg
 from .geometry import u_perp
-from .phases.double_support import rear_leg
 
 
 def liftoff_state(z, d, p):

@@ -69,12 +69,12 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     Returns ``numbers.json``'s content."""
     import xarray as xr
 
-    from .atlas import process_pool, sweep
-    from .basin_plots import plot_basin_slice, plot_basins
-    from .basins import basin_slice
-    from .figures import fig3_samples, p_star, paper_numbers, paper_points, point_params
-    from .pareto import compare_fronts, stable_gaits
-    from .plotting import plot_atlas, plot_fronts, plot_metric
+    from ..analysis.atlas import point_params, process_pool, sweep
+    from ..analysis.basins import basin_slice
+    from ..analysis.pareto import compare_fronts, stable_gaits
+    from ..plots.atlas import plot_atlas, plot_fronts, plot_metric
+    from ..plots.basins import plot_basin_slice, plot_basins
+    from .samples import fig3_samples, p_star, paper_numbers, paper_points
 
     if isinstance(resolution, dict):
         res, resolution = resolution, "custom"
@@ -108,7 +108,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
             pool.shutdown()
 
     def basins():
-        from .basins import atlas_basins
+        from ..analysis.basins import atlas_basins
 
         return atlas_basins(ds["k100"], stride=res["basin_stride"], progress=True)
 

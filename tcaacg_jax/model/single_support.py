@@ -18,7 +18,7 @@ pushes with N along u(theta_s):  ``theta_n'' = N / (m_b b) sin(theta_s - theta_n
 
 import jax.numpy as jnp
 
-from .pushoff import spring_force
+from .spring import spring_force
 
 
 def rigid_stance_load(y, p):

@@ -1,22 +1,13 @@
 """The paper's figures from atlas datasets: what to plot, chosen by the paper's definitions.
 
-``plotting.py`` draws; this module decides which gaits a figure shows and computes what it
+``plots/`` draws; this module decides which gaits a figure shows and computes what it
 needs (strides) from an atlas dataset written by ``atlas.to_dataset``.
 """
 
 import numpy as np
 
-from .atlas import FIELDS
-from .params import Params
-from .status import PushoffClass, Status
-
-
-def point_params(ds, index: tuple) -> Params:
-    """The walker at grid ``index`` of an atlas dataset (swept coordinates + attributes)."""
-    dims = ds["status"].dims
-    values = {f: float(ds.attrs[f]) for f in FIELDS if f in ds.attrs}
-    values.update({d: float(ds[d].values[i]) for d, i in zip(dims, index)})
-    return Params(mode=ds.attrs.get("mode", "spring"), **values)
+from ..analysis.atlas import point_params, stable_mask
+from ..model.status import PushoffClass, Status
 
 
 def _by_centrality(mask: np.ndarray) -> list:
@@ -40,7 +31,7 @@ def fig3_samples(ds, tries: int = 12) -> list:
     both lie in R3 and are told apart by the strides of up to ``tries`` gaits spread over it. Returns
     ``[(label, x, y, Stride)]`` for the kinds the atlas has, x and y the values of its two
     swept coordinates (in dimension order)."""
-    from .simulate import stride
+    from ..hybrid.trajectory import stride
 
     dims = ds["status"].dims
     stable = stable_mask(ds) & (ds["period"].values == 1)
@@ -66,11 +57,6 @@ def fig3_samples(ds, tries: int = 12) -> list:
         if "a" in found and "c" in found:
             break
     return [(label, *found[label]) for label in "abcd" if label in found and found[label][2].status == Status.OK]
-
-
-def stable_mask(ds) -> np.ndarray:
-    """Grid points with a stable gait of any period (status OK, lambda_max < 1)."""
-    return (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1)
 
 
 def paper_numbers(ds) -> dict:
@@ -129,7 +115,7 @@ def p_star(ds, speed: float = 1.0, mcot: float = 0.08, window=(0.05, 0.01)):
     that it is triggered close to the collision: a property to check, not part of the choice).
     ``ds``: an atlas with basins (``basins.atlas_basins``). Returns ``(r0, trig, speed, mcot,
     basin_sum)``, or None when no gait with basins lies in the window."""
-    from .basins import VARIABLES
+    from ..analysis.basins import VARIABLES
 
     total = sum(ds[v].values for v in VARIABLES)
     near = (

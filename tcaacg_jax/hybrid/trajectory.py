@@ -7,13 +7,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .energy import double_support_energy, single_support_energy
-from .phases.double_support import double_support_field, rear_leg
-from .phases.pushoff import impeding_force, propulsive_force
-from .phases.single_support import single_support_field
-from .poincare import DEFAULT_CONFIG, _map_jit, _step, check_state, step_forward
+from ..model.double_support import double_support_field, rear_leg
+from ..model.energy import double_support_energy, single_support_energy
+from ..model.single_support import single_support_field
+from ..model.spring import impeding_force, propulsive_force
+from ..model.status import Status
+from .poincare import DEFAULT_CONFIG, check_state, map_step, step, step_forward
 from .solver import SolverConfig
-from .status import Status
 
 
 @eqx.filter_jit
@@ -24,10 +24,10 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
     ``StepInfo`` whose fields have shape ``(n_steps,)``. Once a step fails, its status repeats
     for every later step and the state stays at the last good one. Differentiable in forward and
     reverse mode with any ``config`` (each step is ``poincare.step_forward``)."""
-    step = step_forward(_map_jit, config)
+    advance = step_forward(map_step, config)
 
     def one(q, _):
-        q_next, info = step(q, params)
+        q_next, info = advance(q, params)
         return q_next, (q_next, info)
 
     _, (qs, infos) = jax.lax.scan(one, jnp.asarray(q0, jnp.float64), length=n_steps)
@@ -36,7 +36,7 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
 
 @eqx.filter_jit
 def _record(q, params, config):
-    return _step(q, params, config)
+    return step(q, params, config)
 
 
 @eqx.filter_jit
@@ -53,7 +53,7 @@ class Stride:
     support), ``theta_n`` the swing leg (the front leg during double support), ``r`` the stance
     spring's extension [m]; ``F_p``, ``F_i`` the propulsive and impeding forces on the stance
     spring [N] (single support only, NaN in double support); ``phase`` 0 = SS, 1 = SSP, 2 = DS;
-    ``energy`` [J] the mechanical energy each continuous phase conserves (``energy.py``).
+    ``energy`` [J] the mechanical energy each continuous phase conserves (``model/energy.py``).
     Event times [s]: ``trigger_time`` (spring enabled, NaN if never in single support),
     ``pushoff_time``, ``strike_time``, ``liftoff_time``.
     """

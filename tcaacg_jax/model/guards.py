@@ -10,10 +10,10 @@ guard that is (nearly) zero there says which event it was.
 
 import jax.numpy as jnp
 
+from .double_support import front_leg_load, rear_leg
 from .geometry import swing_foot_height
-from .phases.double_support import front_leg_load, rear_leg
-from .phases.pushoff import impeding_force, propulsive_force
-from .phases.single_support import stance_load
+from .single_support import stance_load
+from .spring import impeding_force, propulsive_force
 
 
 def time_scale(p):

@@ -3,8 +3,8 @@ event-delimited segments (``lax.scan``, so the step stays reverse- and forward-d
 and vmappable).
 
 Within a segment the discrete mode is fixed: whether the spring is extending (SS or SSP) and
-the swing phase of the heel-strike guard (``events.swing_guard``). The solve stops at the first zero of the minimum of
-the active guards (``events.py``); the guard that is zero says what happened:
+the swing phase of the heel-strike guard (``guards.swing_guard``). The solve stops at the first zero of the minimum of
+the active guards (``guards.py``); the guard that is zero says what happened:
 
     fall_back -> failure          flight -> failure
     swing     -> unarmed: the swing leg passed the vertical, arm (scuffing if the foot is
@@ -24,10 +24,10 @@ import jax
 import jax.numpy as jnp
 from equinox.internal import unvmap_any
 
-from . import events
-from .geometry import swing_foot_height
-from .phases.single_support import single_support_field
-from .status import Status
+from ..model import guards
+from ..model.geometry import swing_foot_height
+from ..model.single_support import single_support_field
+from ..model.status import Status
 
 FALL, LOAD, SWING, PUSH, STOP = range(5)
 _INACTIVE = 1e6  # value of a guard that cannot fire in the current mode
@@ -39,7 +39,7 @@ class Stance(NamedTuple):
     t: jax.Array  # time since liftoff [s]
     y: jax.Array  # [theta_s, theta_s', r, r', theta_n, theta_n'], shape (6,)
     extending: jax.Array  # bool: in SSP
-    swing: jax.Array  # int: events.UNARMED / SCUFFING / ARMED
+    swing: jax.Array  # int: guards.UNARMED / SCUFFING / ARMED
     done: jax.Array  # bool: struck or failed
     status: jax.Array  # int Status (OK while running or struck)
     extended: jax.Array  # bool: SSP happened during this stance
@@ -65,13 +65,13 @@ def pushoff_possible(p):
 def stance_guards(y, p, extending, swing):
     """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
     inactive = jnp.asarray(_INACTIVE)
-    push = jnp.where(extending | ~pushoff_possible(p), inactive, events.pushoff_guard(y, p))
-    stop = jnp.where(extending, events.compressed_stop_guard(y[2], p), inactive)
+    push = jnp.where(extending | ~pushoff_possible(p), inactive, guards.pushoff_guard(y, p))
+    stop = jnp.where(extending, guards.compressed_stop_guard(y[2], p), inactive)
     return jnp.stack(
         [
-            events.fall_back_guard(y, p),
-            events.stance_load_guard(y, p, extending),
-            events.swing_guard(y, p, swing),
+            guards.fall_back_guard(y, p),
+            guards.stance_load_guard(y, p, extending),
+            guards.swing_guard(y, p, swing),
             push,
             stop,
         ]
@@ -85,7 +85,7 @@ def _first_event(t, y, args):
 
 def _armed(y, p):
     """Swing phase once the swing leg has passed the vertical: scuffing or armed."""
-    return jnp.where(swing_foot_height(y, p.l) < 0, events.SCUFFING, events.ARMED).astype(jnp.int32)
+    return jnp.where(swing_foot_height(y, p.l) < 0, guards.SCUFFING, guards.ARMED).astype(jnp.int32)
 
 
 def _segment(p, config, t_max):
@@ -106,7 +106,7 @@ def _segment(p, config, t_max):
         push_now = running & ~s.extending & (g0[PUSH] <= 0)
         extending = s.extending | push_now
         pushoff_time = jnp.where(push_now & ~s.extended, s.t, s.pushoff_time)
-        swing = jnp.where(running & (s.swing == events.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
+        swing = jnp.where(running & (s.swing == guards.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
 
         args = (p, extending, swing)
         dtmax = jnp.where(extending, config.spring_dtmax(p), t_max)
@@ -122,7 +122,7 @@ def _segment(p, config, t_max):
         which = jnp.argmin(stance_guards(y_end, p, extending, swing))
         on = happened & finite
         swung = on & (which == SWING)
-        struck = swung & (swing == events.ARMED)
+        struck = swung & (swing == guards.ARMED)
         pushed = on & (which == PUSH)
         stopped = on & (which == STOP)
         status = jnp.select(
@@ -137,7 +137,7 @@ def _segment(p, config, t_max):
             y=y_next,
             extending=jnp.where(stopped, False, extending | pushed),
             swing=jnp.where(
-                swung & (swing == events.UNARMED), _armed(y_end, p), jnp.where(swung, events.ARMED, swing)
+                swung & (swing == guards.UNARMED), _armed(y_end, p), jnp.where(swung, guards.ARMED, swing)
             ).astype(jnp.int32),
             done=s.done | failed_now | (running & (status != Status.OK)) | struck,
             status=status,
@@ -162,7 +162,7 @@ def single_support(y0, p, config, t_max, done):
         t=zero,
         y=y0,
         extending=jnp.asarray(False),
-        swing=jnp.asarray(events.UNARMED, jnp.int32),
+        swing=jnp.asarray(guards.UNARMED, jnp.int32),
         done=done,
         status=jnp.asarray(Status.OK, jnp.int32),
         extended=jnp.asarray(False),

@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 from equinox.internal import unvmap_any
 
+from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.solver import SolverConfig
+from ..model.status import Status
 from .gait import PERIODS, fixed_point, walk_tail
-from .poincare import DEFAULT_CONFIG, _step
-from .solver import SolverConfig
-from .status import Status
 
 MAX_PERIOD = PERIODS[-1]
 
@@ -109,7 +109,7 @@ def attractor(
 def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
     """The two walks of ``attractor`` from either side of Newton's point ``newton``."""
     centre = jnp.where(newton.converged, newton.q, q0)
-    jac = jax.jacfwd(lambda q: _step(q, params, config)[0])(centre)
+    jac = jax.jacfwd(lambda q: step(q, params, config)[0])(centre)
     values, vectors = jnp.linalg.eig(jac)
     v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
     v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
@@ -124,7 +124,7 @@ def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) ->
 def _stable_period_one(newton, params, config) -> Attractor:
     """Newton's point as the attractor when it is a stable period-1 gait (status OK), else
     status APERIODIC: then the walks of ``attractor`` must decide."""
-    _, info, _ = _step(newton.q, params, config)
+    _, info, _ = step(newton.q, params, config)
     ok = newton.converged & (newton.max_abs_eig < 1) & (info.status == Status.OK)
     status = jnp.where(ok, Status.OK, Status.APERIODIC)
     infos = jax.tree_util.tree_map(lambda x: x[None], info)
@@ -142,7 +142,7 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
 
     def refine(_):
         # DG^P = DG(q_{n-1}) ... DG(q_{n-P}): Jacobians at the last 8 states, the older masked.
-        jacobians = jax.vmap(jax.jacfwd(lambda q: _step(q, params, config)[0]))(tail[-MAX_PERIOD - 1 : -1])
+        jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(tail[-MAX_PERIOD - 1 : -1])
         use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
         product = jax.lax.fori_loop(
             0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)

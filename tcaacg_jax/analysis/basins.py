@@ -6,7 +6,7 @@ For a stable orbit point ``q*`` of period P (``attractor``, the atlas) and a coo
     q*(delta) = q* + delta e_i,   delta_k = h_i (k - m),  k = 0 .. n - 1,  n = 2 m + 1,
 
 a uniform grid over ``[-w_i, w_i]`` of spacing ``h_i = w_i / m`` that holds ``delta = 0``
-exactly. Each start walks (``poincare._step``) until it
+exactly. Each start walks (``poincare.step``) until it
 
 * fails: the step's nonzero ``Status`` code (a fall, ``invalid_state`` off the section, ...);
 * returns: ``min_p |q_k - o_p|_inf <= tol`` after some step ``k >= 1``, ``o_p`` the P orbit
@@ -33,14 +33,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .atlas import FIELDS
-from .attractor import MAX_PERIOD
-from .figures import stable_mask
+from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.solver import SolverConfig
+from ..model.params import Params
+from ..model.status import Status
+from .atlas import FIELDS, stable_mask
+from .attractors import MAX_PERIOD
 from .gait import walk_tail
-from .params import Params
-from .poincare import DEFAULT_CONFIG, _step
-from .solver import SolverConfig
-from .status import Status
 
 COORDS = ("theta_s_dot", "theta_n", "theta_n_dot")
 SCALE = np.array([5.75, 7.35, 0.195])  # the paper's scaling of the three basin lengths
@@ -102,7 +101,7 @@ def _return_walk(q0, orbit, params, n_steps, tol, config):
 
     def body(c):
         i, q, _ = c
-        q_next, info, _ = _step(q, params, config)
+        q_next, info, _ = step(q, params, config)
         back = jnp.min(jnp.max(jnp.abs(orbit - q_next), axis=-1)) <= tol
         code = jnp.where(info.status != Status.OK, info.status, jnp.where(back, RETURNED, NOT_BACK))
         return i + 1, q_next, code.astype(jnp.int32)

@@ -63,12 +63,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
-from . import events
+from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.solver import SolverConfig
+from ..model import guards
+from ..model.spring import impeding_force, propulsive_force
+from ..model.status import PushoffClass, Status
 from .gait import FixedPoint, fixed_point, return_map
-from .phases.pushoff import impeding_force, propulsive_force
-from .poincare import DEFAULT_CONFIG, _step
-from .solver import SolverConfig
-from .status import PushoffClass, Status
 
 PARAMETER_FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
 """The differentiable fields of ``Params``."""
@@ -169,7 +169,7 @@ def _orbit(q, params, period: int, config: SolverConfig):
     infos, records: every step's ``StepInfo`` and ``StepRecord``, stacked (P,)."""
 
     def one(q, _):
-        q_next, info, record = _step(q, params, config)
+        q_next, info, record = step(q, params, config)
         return q_next, (info, record)
 
     q_p, (infos, records) = jax.lax.scan(one, q, length=period)
@@ -352,7 +352,7 @@ def _gait_jvp(period, config, primals, tangents):
 def _step_margin(info, record, p):
     """Distance of one step to the nearest boundary between smooth pieces of the map
     (dimensionless; +inf when none applies). See ``smoothness``."""
-    tau = events.time_scale(p)
+    tau = guards.time_scale(p)
     seg = record.segments
     # Coincident events: every event-delimited phase of the step must have positive length.
     used = seg.t1 > seg.t0
@@ -365,9 +365,9 @@ def _step_margin(info, record, p):
     # Pre- vs post-collision pushoff: for a step that pushes in single support, the time from
     # the pushoff start to heel strike; for one that does not, the pushoff guard at the strike
     # (its distance to being met there).
-    missed = events.pushoff_guard(record.strike_state, p)
+    missed = guards.pushoff_guard(record.strike_state, p)
     lead = jnp.where(ext, (record.strike_time - info.pushoff_time) / tau, missed)
-    # The pushoff start is the later of two conditions (events.pushoff_guard is their max):
+    # The pushoff start is the later of two conditions (guards.pushoff_guard is their max):
     # where both hold at once the start time switches from one to the other with a kink.
     y = seg.y0[jnp.argmax(seg.extending)]
     enabled = -(y[0] + p.trig)

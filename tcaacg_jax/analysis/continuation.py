@@ -60,11 +60,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo
+from ..hybrid.solver import SolverConfig
+from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .gait import orbit_steps
-from .poincare import DEFAULT_CONFIG, StepInfo
 from .sensitivity import PARAMETER_FIELDS
-from .solver import SolverConfig
-from .status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 
 EVENT_TYPES = ("fold", "period_doubling", "neimark_sacker", "pushoff_class", "boundary", "merge")
 

@@ -11,8 +11,8 @@ extension ``r = |w| - l``, direction ``u_r = w / |w|``, spring force ``F = k (r0
 
 import jax.numpy as jnp
 
-from ..geometry import u, u_perp
-from .pushoff import spring_force
+from .geometry import u, u_perp
+from .spring import spring_force
 
 
 def rear_leg(z, d, p):

@@ -1,0 +1,1 @@
+"""The paper's sample points and its figure pipeline."""

@@ -1,1 +1,0 @@
-"""The continuous phases of a step, one module each: their vector fields and leg loads."""

@@ -1,0 +1,1 @@
+"""Drawing: strides, atlases, fronts, bifurcation diagrams and basins (matplotlib; no backend is chosen here)."""
