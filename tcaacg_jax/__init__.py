@@ -30,6 +30,7 @@ from .model.heel_strike import heel_strike, impulsive_pushoff, post_collision_sp
 from .model.params import MODES, Params  # noqa: E402
 from .model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, PushoffClass, Status, status_name  # noqa: E402
 from .paper.figures import make_figures  # noqa: E402
+from .plots.animation import animate  # noqa: E402
 
 __version__ = version("tcaacg_jax")
 
@@ -57,6 +58,7 @@ __all__ = [
     "STATUS_NAMES",
     "StepInfo",
     "Stride",
+    "animate",
     "atlas_basins",
     "attractor",
     "attractors_batch",

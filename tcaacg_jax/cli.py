@@ -366,6 +366,45 @@ def _print_gait(out):
     print(f"  pushoff class    = {out['pushoff_class']}")
 
 
+def _animate(args):
+    import numpy as np
+
+    from .analysis.gait import find_gait
+    from .plots.animation import WalkerAnimation, check_format, walk_strides
+
+    target = check_output_path("--output", args.output)
+    try:
+        check_format(target)
+    except ValueError as err:
+        raise CliError("--output", str(err)) from None
+    if not args.fps > 0:
+        raise CliError("--fps", f"expected frames per second > 0, got {args.fps:g}")
+    params = _params(args)
+    q0 = check_q0(args.q0, params)
+    if q0 is None:
+        gait = find_gait(params, grid=args.grid)
+        if gait.status != "ok":
+            print(f"no gait found ({gait.search}): nothing to animate; pass --q0 to watch a walk from a state")
+            return 1
+        start, what = np.array(gait.orbit), f"the period-{gait.period} gait"
+    else:
+        start, what = q0, f"the walk from {args.q0}"
+    strides = walk_strides(start, params, args.steps)
+    movie = WalkerAnimation(strides, params, fps=args.fps, dpi=args.dpi)
+    n = len(movie.frames.t)
+    from tqdm import tqdm
+
+    with tqdm(total=n, desc="frames", unit="frame", disable=None, file=sys.stderr) as bar:
+        save_output("--output", args.output, lambda name: movie.save(name, lambda i, _: bar.update(1)))
+    width, height = movie.fig.get_size_inches() * args.dpi
+    fell = "" if strides[-1].status == 0 else f"; the walker falls in step {len(strides)}"
+    print(
+        f"{len(strides)} steps of {what} ({movie.frames.t[-1]:.2f} s, {n} frames at {args.fps:g} fps, "
+        f"{width:.0f}x{height:.0f} px){fell}: written to {args.output}"
+    )
+    return 0
+
+
 DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
 
 
@@ -612,6 +651,29 @@ def build_parser():
     walk.add_argument("--json", action="store_true", help="print one JSON object")
     walk.add_argument("--plot", default=None, metavar="FILE.png", help="save the stride plot")
     walk.set_defaults(run=_walk)
+
+    anim = sub.add_parser(
+        "animate", help="animate the walker's gait (or a walk from --q0) over some steps, to a GIF or MP4 file"
+    )
+    _add_param_flags(anim)
+    anim.add_argument(
+        "--q0",
+        type=parse_state,
+        default=None,
+        help="animate the walk from this liftoff state 'thetadot_s,theta_n,thetadot_n' (default: the gait walk finds)",
+    )
+    anim.add_argument("--steps", type=positive_int, default=4, help="steps to show (default 4)")
+    anim.add_argument(
+        "--fps", type=finite_float, default=25.0, help="frames per second of the gait's time: real time (default 25)"
+    )
+    anim.add_argument(
+        "--dpi", type=positive_int, default=72, help="pixels per inch of the 8 x 3 inch frame (default 72)"
+    )
+    anim.add_argument("--grid", type=positive_int, default=7, help="coarse gait search: grid^3 starts (default 7)")
+    anim.add_argument(
+        "-o", "--output", default="walk.gif", help="FILE.gif (Pillow) or FILE.mp4 (needs ffmpeg) (default walk.gif)"
+    )
+    anim.set_defaults(run=_animate)
 
     sweep = sub.add_parser("atlas", help="gaits over a grid of one or two parameters (paper Fig. 3) to a netCDF file")
     _add_param_flags(sweep, ranges=True)
