@@ -24,7 +24,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from reference_scipy import reference_step  # noqa: E402
 
-FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
 RTOL, ATOL = 1e-11, 1e-12  # the package default
 N_ITER, DETECT_TOL, TOL, NEWTON_ITER, NEWTON_STEPS, PERIODS = 120, 1e-4, 1e-9, 8, 4, (1, 2, 4, 8)
 
@@ -136,6 +135,8 @@ def _settle(start, p):
 def sample(ds, n, seed=0):
     """(starts (n, 3), params dict of (n,) arrays, grid indices): random grid points, each
     started from a solved neighbour's fixed point."""
+    from tcaacg_jax.model.params import PARAMETER_FIELDS as FIELDS
+
     status, q = ds["status"].values, ds["fixed_point"].values
     shape = status.shape
     rng = np.random.default_rng(seed)

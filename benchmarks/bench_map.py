@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from reference_scipy import reference_step
 
 import tcaacg_jax as tc
+from tcaacg_jax.model.params import PARAMETER_FIELDS
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
 Q_GAIT = np.array([1.30770182, 0.55011335, 0.75107535])
@@ -67,10 +68,7 @@ def timed(f):
 def scipy_rate(q, p, repeats=3):
     """Maps per (wall, CPU) second of the scipy reference, one point after another (best of
     ``repeats`` passes over the points), and the statuses."""
-    pds = [
-        {n: float(getattr(p[i], n)) for n in ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")}
-        for i in range(q.shape[0])
-    ]
+    pds = [{n: float(getattr(p[i], n)) for n in PARAMETER_FIELDS} for i in range(q.shape[0])]
     statuses = []
 
     def run():

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import tcaacg_jax as tc  # noqa: E402
+from tcaacg_jax.model.params import PARAMETER_FIELDS  # noqa: E402
 
 jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
@@ -59,8 +60,7 @@ def garcia_gait(garcia):
 
 def params_dict(p: "tc.Params") -> dict:
     """A scalar Params as the plain dict the scipy reference takes."""
-    names = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
-    return {**{n: float(getattr(p, n)) for n in names}, "mode": p.mode}
+    return {**{n: float(getattr(p, n)) for n in PARAMETER_FIELDS}, "mode": p.mode}
 
 
 @pytest.fixture(scope="module", autouse=True)

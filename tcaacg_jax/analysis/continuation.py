@@ -62,9 +62,9 @@ import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo
 from ..hybrid.solver import SolverConfig
+from ..model.params import PARAMETER_FIELDS
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .gait import orbit_steps
-from .sensitivity import PARAMETER_FIELDS
 
 EVENT_TYPES = ("fold", "period_doubling", "neimark_sacker", "pushoff_class", "boundary", "merge")
 

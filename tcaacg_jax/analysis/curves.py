@@ -67,10 +67,10 @@ import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.solver import SolverConfig
+from ..model.params import PARAMETER_FIELDS
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .continuation import Continuation, Event
 from .gait import orbit_steps
-from .sensitivity import PARAMETER_FIELDS
 
 CURVE_TYPES = {"period_doubling": 1.0, "fold": -1.0}
 """The curve types and their sigma (``A + sigma I`` singular)."""

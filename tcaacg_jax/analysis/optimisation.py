@@ -80,9 +80,9 @@ import optax
 
 from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.solver import SolverConfig
-from ..model.params import Params
+from ..model.params import PARAMETER_FIELDS, Params
 from ..model.status import Status
-from .sensitivity import PARAMETER_FIELDS, SMOOTHNESS_NAMES, GaitMetrics, gait_metrics
+from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, gait_metrics
 
 OBJECTIVES = ("speed", "mcot")
 

@@ -66,12 +66,10 @@ from jax.custom_derivatives import SymbolicZero
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.solver import SolverConfig
 from ..model import guards
+from ..model.params import PARAMETER_FIELDS
 from ..model.spring import impeding_force, propulsive_force
 from ..model.status import PushoffClass, Status
 from .gait import FixedPoint, fixed_point, return_map
-
-PARAMETER_FIELDS = ("m_b", "l", "g", "b", "k", "r0", "trig", "slope", "energy")
-"""The differentiable fields of ``Params``."""
 
 
 class Smoothness(enum.IntEnum):
