@@ -405,6 +405,74 @@ def _animate(args):
     return 0
 
 
+def parse_coords(text):
+    """Two different Poincare coordinates ``i,j`` in 0, 1, 2 (argparse type for ``--slice``)."""
+    try:
+        coords = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        coords = ()
+    if len(coords) != 2 or coords[0] == coords[1] or not set(coords) <= {0, 1, 2}:
+        raise argparse.ArgumentTypeError(
+            f"expected two different coordinates i,j of 0 (theta_s'), 1 (theta_n), 2 (theta_n'), got {text!r}"
+        )
+    return coords
+
+
+def _basins(args):
+    import jax
+    import numpy as np
+
+    from .analysis.basins import COORDS, DEFAULT_HALF_WIDTH, basin_slice, basins_batch
+    from .analysis.gait import find_gait
+
+    if args.slice is not None and args.output is None:
+        raise CliError("--slice", "needs -o FILE.png for the slice image")
+    if args.output is not None:
+        if args.slice is None:
+            raise CliError("--output", "goes with --slice i,j (the 2-D basin image)")
+        check_figure_path("--output", args.output)
+    if args.n < 3 or args.n % 2 == 0:
+        raise CliError("--n", f"expected an odd number >= 3 (the grid holds the gait itself), got {args.n}")
+    params = _params(args)
+    q0 = check_q0(args.q0, params)
+    gait = find_gait(params, q0=q0, grid=args.grid)
+    if gait.status != "ok":
+        print(f"no gait found ({gait.search}): no basin to measure")
+        return 1
+    q, period = np.array(gait.fixed_point), gait.period
+    batch = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], params)  # one walker as a batch of one
+    basin = basins_batch(q[None], [period], batch, DEFAULT_HALF_WIDTH, args.n, args.n_steps, progress=True)
+    out = {
+        "fixed_point": gait.fixed_point,
+        "period": period,
+        "coords": list(COORDS),
+        "lengths": basin.lengths[0].tolist(),
+        "scaled": basin.scaled[0].tolist(),
+        "half_width": list(DEFAULT_HALF_WIDTH),
+        "n": args.n,
+        "n_steps": args.n_steps,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"gait: period {period}, fixed point [{', '.join(f'{x:.8f}' for x in gait.fixed_point)}]")
+        print(f"basin lengths ({args.n} perturbations over +-half width per coordinate, {args.n_steps} steps decide):")
+        for name, unit, w, length, scaled in zip(
+            COORDS, ("rad/s", "rad", "rad/s"), DEFAULT_HALF_WIDTH, out["lengths"], out["scaled"]
+        ):
+            print(f"  {name:12s} L = {length:.6g} {unit:5s} (of {2 * w:g})  scaled {scaled:.4f}")
+    if args.slice is not None:
+        from .plots.basins import plot_basin_slice
+
+        codes, axes_values = basin_slice(
+            q, period, params, args.slice, (args.n, args.n), DEFAULT_HALF_WIDTH, args.n_steps, progress=True
+        )
+        save_output("--output", args.output, lambda name: plot_basin_slice(codes, axes_values, args.slice, path=name))
+        if not args.json:
+            print(f"basin slice in coordinates {args.slice[0]},{args.slice[1]} written to {args.output}")
+    return 0
+
+
 DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
 
 
@@ -674,6 +742,30 @@ def build_parser():
         "-o", "--output", default="walk.gif", help="FILE.gif (Pillow) or FILE.mp4 (needs ffmpeg) (default walk.gif)"
     )
     anim.set_defaults(run=_animate)
+
+    basins = sub.add_parser(
+        "basins", help="the basins of attraction of the walker's gait (paper Fig. 5): three lengths, a 2-D slice"
+    )
+    _add_param_flags(basins)
+    basins.add_argument(
+        "--q0",
+        type=parse_state,
+        default=None,
+        help="start state 'thetadot_s,theta_n,thetadot_n' of the gait search (default: as in walk)",
+    )
+    basins.add_argument("--grid", type=positive_int, default=7, help="coarse gait search: grid^3 starts (default 7)")
+    basins.add_argument(
+        "--n", type=positive_int, default=25, help="perturbations per coordinate, odd (default 25; n x n in a slice)"
+    )
+    basins.add_argument(
+        "--n-steps", type=positive_int, default=200, help="steps a perturbed walk has to return (default 200)"
+    )
+    basins.add_argument(
+        "--slice", type=parse_coords, default=None, metavar="I,J", help="also the 2-D slice in coordinates I,J"
+    )
+    basins.add_argument("-o", "--output", default=None, metavar="FILE.png", help="the slice image (with --slice)")
+    basins.add_argument("--json", action="store_true", help="print one JSON object")
+    basins.set_defaults(run=_basins)
 
     sweep = sub.add_parser("atlas", help="gaits over a grid of one or two parameters (paper Fig. 3) to a netCDF file")
     _add_param_flags(sweep, ranges=True)
