@@ -4,7 +4,8 @@ published simplest-walking-model gait (Garcia et al. 1998)."""
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import P2
+from conftest import P2, params_dict
+from reference_scipy import reference_step
 
 import tcaacg_jax as tc
 from tcaacg_jax.model.liftoff import stance_start
@@ -73,13 +74,17 @@ def test_simplest_walking_model_matches_garcia_1998(garcia_gait):
     assert q[1] == pytest.approx(0.2003, abs=5e-5) and -q[0] == pytest.approx(-0.1998, abs=5e-5)  # 4 digits
     eig = np.sort_complex(np.asarray(garcia_gait.eigenvalues))
     nonzero = eig[np.abs(eig) > 1e-6]
-    np.testing.assert_allclose(np.sort_complex(nonzero), [-0.1901 - 0.5576j, -0.1901 + 0.5576j], atol=1e-2)
+    # Garcia et al. give the eigenvalues to four digits: -0.1901 +- 0.5576i.
+    np.testing.assert_allclose(np.sort_complex(nonzero), [-0.1901 - 0.5576j, -0.1901 + 0.5576j], atol=5e-5)
     assert np.min(np.abs(eig)) < 1e-9  # the swing leg's velocity is forgotten at impact
 
 
-def test_simplest_walking_model_step_time_and_swing_rate(garcia, garcia_gait):
+def test_simplest_walking_model_step_time_equals_the_scipy_models_and_swing_rate(garcia, garcia_gait):
     _, info = tc.poincare_map(garcia_gait.q, garcia)
-    assert float(info.step_time) == pytest.approx(3.88246, abs=1e-4)
+    reference = reference_step(np.asarray(garcia_gait.q), params_dict(garcia))
+    assert reference["status"] == "ok"
+    assert float(info.step_time) == pytest.approx(reference["step_time"], rel=1e-9)
+    assert float(info.step_time) == pytest.approx(3.88246, abs=5e-6)  # the README's figure
     # Garcia's swing rate just after heel strike, phi' = (1 - cos 2 theta) theta', in his frame:
     # theta_G = -theta_s, phi_G = theta_G + theta_n (the inter-leg angle).
     theta, rate_g = float(garcia_gait.q[1]), -float(garcia_gait.q[0])

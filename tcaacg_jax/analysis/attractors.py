@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from equinox.internal import unvmap_any
 
+from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
@@ -183,6 +184,11 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
     return _orbit_attractor(ok, status, period, q, jnp.linalg.eigvals(product), res_norm, step_infos, first)
 
 
+def _rows(index):
+    """Take the rows ``index`` of an array (for ``jax.tree_util.tree_map`` over a batch)."""
+    return lambda x: x[index]
+
+
 @eqx.filter_jit
 def _newton_batch(qs, params, config, tol, newton_iter):
     def one(q, p):
@@ -219,20 +225,13 @@ def attractors_batch(
     two compiled programs serve every batch size."""
     qs = jnp.asarray(qs, jnp.float64)
 
-    def blocks(index):
-        # Fixed-size blocks of ``sub_batch`` (the last padded with copies of its first point):
-        # two compiled programs serve every batch size.
-        for start in range(0, len(index), sub_batch):
-            block = index[start : start + sub_batch]
-            padded = np.concatenate([block, np.repeat(block[:1], sub_batch - len(block))])
-            yield block, padded, (lambda x: x[padded])
-
     def store(result, block, out):
         for name in Attractor.__dataclass_fields__:
             getattr(result, name)[block] = np.asarray(getattr(out, name))[: len(block)]
 
     newton, result = None, None
-    for block, padded, take in blocks(np.arange(len(qs))):
+    for block, padded in blocks(np.arange(len(qs)), sub_batch):
+        take = _rows(padded)
         n, first = _newton_batch(qs[padded], jax.tree_util.tree_map(take, params), config, tol, newton_iter)
         if result is None:
             shape = lambda x: np.zeros((len(qs),) + x.shape[1:], x.dtype)  # noqa: E731
@@ -242,7 +241,8 @@ def attractors_batch(
             getattr(newton, name)[block] = np.asarray(getattr(n, name))[: len(block)]
     rest = np.flatnonzero(result.status != Status.OK)
     rest = rest[np.argsort(newton.residual[rest], kind="stable")]
-    for block, padded, take in blocks(rest):
+    for block, padded in blocks(rest, sub_batch):
+        take = _rows(padded)
         out = _leave_batch(
             jax.tree_util.tree_map(take, newton),
             qs[padded],
@@ -299,10 +299,8 @@ def continued_attractors(
     result, starts = None, qs.copy()
     for period in np.unique(periods):
         index = np.flatnonzero(periods == period)
-        for block in range(0, len(index), sub_batch):
-            rows = index[block : block + sub_batch]
-            padded = np.concatenate([rows, np.repeat(rows[:1], sub_batch - len(rows))])
-            take = lambda x: x[padded]  # noqa: E731
+        for rows, padded in blocks(index, sub_batch):
+            take = _rows(padded)
             arrived, q_end, found = _track_batch(
                 jnp.asarray(qs[padded]),
                 jax.tree_util.tree_map(take, p_src),
@@ -318,7 +316,7 @@ def continued_attractors(
             starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
     rest = np.flatnonzero(result.status != Status.OK)
     if len(rest):
-        take = lambda x: x[rest]  # noqa: E731
+        take = _rows(rest)
         walked = attractors_batch(
             jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config, sub_batch=sub_batch
         )

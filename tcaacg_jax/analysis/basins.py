@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.solver import SolverConfig
 from ..model.params import Params
@@ -157,9 +158,7 @@ def _in_blocks(fn, args, block: int, progress=None, desc: str = ""):
 
         bar = tqdm(total=total, unit="walk", desc=desc, smoothing=0.1)
     outs = []
-    for start in range(0, total, block):
-        rows = np.arange(start, min(start + block, total))
-        padded = np.concatenate([rows, np.repeat(rows[:1], block - len(rows))])
+    for rows, padded in blocks(np.arange(total), block):
         out = fn(*jax.tree_util.tree_map(lambda x: x[padded], args))
         outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], out))
         if bar is not None:

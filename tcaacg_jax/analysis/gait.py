@@ -168,7 +168,7 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     return states, infos, status
 
 
-_fixed_point_jit = eqx.filter_jit(fixed_point)
+fixed_point_jit = eqx.filter_jit(fixed_point)  # the one compiled Newton, shared with sensitivity
 _fixed_points_batch = eqx.filter_jit(
     lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
 )
@@ -250,7 +250,7 @@ def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, sear
     """Refine the period-P orbit through ``q`` by Newton and measure it. An orbit that is one of
     a shorter period (a slowly settling walk near a period doubling can pass the period-2 test
     first) is refined and reported with its own period."""
-    fp = _fixed_point_jit(jnp.asarray(q, jnp.float64), params, period, config)
+    fp = fixed_point_jit(jnp.asarray(q, jnp.float64), params, period, config)
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
     qs, infos = simulate(fp.q, params, period, config)

@@ -290,7 +290,7 @@ def _to_unit(theta, lo, hi):
     return np.where(span > 0, (theta - lo) / np.where(span > 0, span, 1.0), 0.0)
 
 
-def _problem(ev, objective, bound, margin, refs):
+def _constraints(ev, objective, bound, margin, refs):
     """The constraints (dimensionless, see module) and the theta-gradients of objective and
     constraints: ``g (B, 2), df (B, n), dg (B, 2, n)``. A bound of inf (speed) or 0 (mcot) means
     no g_1 (it is then -1 with zero gradient)."""
@@ -389,121 +389,185 @@ def optimise(
         raise ValueError(f"problems must form one batch (B,), got shape {batch}")
     size = batch[0] if batch else 1
     start = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (size,)), start)
-    bound = np.broadcast_to(bound, (size,))
     q = np.array(np.broadcast_to(np.asarray(q_guess, np.float64), (size, 3)))
-    lo = np.stack([np.broadcast_to(np.asarray(bounds[n][0], np.float64), (size,)) for n in vary], axis=1)
-    hi = np.stack([np.broadcast_to(np.asarray(bounds[n][1], np.float64), (size,)) for n in vary], axis=1)
+    lo, hi = (
+        np.stack([np.broadcast_to(np.asarray(bounds[n][side], np.float64), (size,)) for n in vary], axis=1)
+        for side in (0, 1)
+    )
     theta = np.stack([np.asarray(getattr(start, n)) for n in vary], axis=1)
     _check_bounds(start, vary, lo, hi, theta)
-    span = hi - lo
 
     def run(theta, q):
         return evaluate(start, theta, q, vary, period, config, tol, max_iter)
 
-    s = settings
     ev = run(theta, q)
-    evaluations = np.ones(size, np.int64)
-    steps = np.zeros(size, np.int64)
     status = np.where(walks(ev), _RUNNING, OptStatus.NO_GAIT)
     refs = np.where(status == _RUNNING, ev.metrics.speed if objective == "speed" else ev.metrics.mcot, 1.0)
-    refs = np.where(refs > 0, refs, 1.0)
-    u = _to_unit(theta, lo, hi)
-    rprop = optax.scale_by_rprop(
-        s.step, eta_minus=0.5, eta_plus=1.2, min_step_size=0.1 * s.xtol, max_step_size=s.max_step
+    s = settings
+    pb = _Problem(
+        objective=objective,
+        bound=np.broadcast_to(bound, (size,)),
+        margin=margin,
+        refs=np.where(refs > 0, refs, 1.0),
+        lo=lo,
+        span=hi - lo,
+        settings=s,
+        rprop=optax.scale_by_rprop(
+            s.step, eta_minus=0.5, eta_plus=1.2, min_step_size=0.1 * s.xtol, max_step_size=s.max_step
+        ),
+        run=run,
     )
-    state = jax.tree_util.tree_map(np.asarray, rprop.init(u))
-    mu = np.zeros((size, 2))
-    rho = np.full(size, s.rho)
-    violation = np.max(np.maximum(_problem(ev, objective, bound, margin, refs)[0], 0.0), axis=1)
-    outer = np.zeros(size, np.int64)
-    trust = np.ones(size)
-    edge = np.zeros(size, bool)
-
-    while np.any(status == _RUNNING):
-        running = status == _RUNNING
-        g, df, dg = _problem(ev, objective, bound, margin, refs)
-        # L_rho minimised: test for a KKT point, else update the multipliers (no evaluation
-        # needed), possibly several times.
-        while True:
-            grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
-            pg = _project(u, grad, span)
-            inner_done = running & (edge | np.all((state.step_sizes < s.xtol) | (pg == 0), axis=1))
-            if not np.any(inner_done):
-                break
-            feasible = np.max(g, axis=1) <= s.feas_tol
-            complementary = np.all(mu_hat * np.abs(g) <= s.feas_tol, axis=1)
-            kkt_point = inner_done & feasible & complementary
-            interior = np.where(_is_smooth(ev, mu_hat), OptStatus.CONVERGED, OptStatus.NOT_SMOOTH)
-            status = np.where(kkt_point, np.where(edge, OptStatus.LEFT_WALKING_REGION, interior), status)
-            status = np.where(inner_done & ~kkt_point & ~feasible & (rho >= s.rho_max), OptStatus.INFEASIBLE, status)
-            status = np.where(inner_done & (outer >= s.max_outer), _final(g, s, OptStatus.MAX_EVALS), status)
-            update = inner_done & (status == _RUNNING)
-            worst = np.max(np.maximum(g, 0.0), axis=1)
-            rho = np.where(update & (worst > 0.25 * violation), np.minimum(rho * s.rho_growth, s.rho_max), rho)
-            violation = np.where(update, worst, violation)
-            mu = np.where(update[:, None], mu_hat, mu)
-            outer = outer + update
-            restart = optax.ScaleByRpropState(np.full_like(u, s.restart_step), np.zeros_like(u))
-            state = _select(update, restart, state)
-            trust = np.where(update, 1.0, trust)
-            edge &= ~update
-            running = status == _RUNNING
-        if not np.any(running):
-            break
-        step, new_state = _rprop_step(rprop, pg, state)
-        # Backtracking (module docstring): a trial that leaves the walking region is retried
-        # from the last good point with one moving coordinate held, in turn from the largest
-        # move; then the trust factor is halved. ``hold`` counts the coordinates tried.
-        moving = np.sum(step != 0, axis=1)
-        order = np.argsort(-np.abs(step), axis=1)
-        hold = np.zeros(size, np.int64)
-        pending = running.copy()
-        while np.any(pending):
-            keep = np.ones_like(step, dtype=bool)
-            held = hold > 0
-            keep[np.flatnonzero(held), order[held, hold[held] - 1]] = False
-            u_trial = np.clip(u - trust[:, None] * step * keep, 0.0, 1.0)
-            theta_trial = lo + span * u_trial
-            # Newton's start: the current q* moved along its tangent dq*/dtheta.
-            guess = ev.metrics.q + np.einsum("bin,bn->bi", ev.d_q, theta_trial - theta)
-            # Problems not pending repeat a pending one's inputs; their results are dropped.
-            index = np.where(pending, np.arange(size), np.argmax(pending))
-            trial = run(theta_trial[index], guess[index])
-            evaluations = evaluations + pending
-            ok = pending & walks(trial)
-            ev = _select(ok, trial, ev)
-            theta, u = np.where(ok[:, None], theta_trial, theta), np.where(ok[:, None], u_trial, u)
-            # Rprop's state moves on for the coordinates that moved.
-            moved = ok[:, None] & keep
-            state = jax.tree_util.tree_map(lambda a, b: np.where(moved, a, b), new_state, state)
-            steps = steps + ok
-            failed = pending & ~ok
-            hold = np.where(failed & (moving >= 2) & (hold < moving), hold + 1, 0)
-            trust = np.where(ok, np.minimum(1.0, 2 * trust), np.where(failed & (hold == 0), 0.5 * trust, trust))
-            pending = failed
-            # At the edge: L_rho is minimised within the walking region (see "Stopping").
-            edge |= pending & np.all(np.abs(u - np.clip(u - trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
-            spent = (status == _RUNNING) & (evaluations >= s.max_evals)
-            status = np.where(
-                spent, _final(_problem(ev, objective, bound, margin, refs)[0], s, OptStatus.MAX_EVALS), status
-            )
-            pending &= (status == _RUNNING) & ~edge
-    g, df, dg = _problem(ev, objective, bound, margin, refs)
-    grad, mu_hat = _lagrangian(df, dg, g, mu, rho, span)
-    kkt = np.max(np.abs(_project(u, grad, span)), axis=1)
-    walked = status != OptStatus.NO_GAIT
-    return Optimum(
-        params=_with_values(start, vary, jnp.asarray(theta)),
+    u = _to_unit(theta, lo, hi)
+    r = _Run(
         theta=theta,
-        metrics=ev.metrics,
-        status=status.astype(np.int32),
-        evaluations=evaluations,
-        steps=steps,
+        u=u,
+        ev=ev,
+        status=status,
+        evaluations=np.ones(size, np.int64),
+        steps=np.zeros(size, np.int64),
+        state=jax.tree_util.tree_map(np.asarray, pb.rprop.init(u)),
+        mu=np.zeros((size, 2)),
+        rho=np.full(size, s.rho),
+        violation=np.max(np.maximum(pb.constraints(ev)[0], 0.0), axis=1),
+        outer=np.zeros(size, np.int64),
+        trust=np.ones(size),
+        edge=np.zeros(size, bool),
+    )
+    while np.any(r.status == _RUNNING):
+        pg = _end_inner_solves(pb, r)
+        if not np.any(r.status == _RUNNING):
+            break
+        step, new_state = _rprop_step(pb.rprop, pg, r.state)
+        _backtrack(pb, r, step, new_state)
+    g, df, dg = pb.constraints(r.ev)
+    grad, mu_hat = _lagrangian(df, dg, g, r.mu, r.rho, pb.span)
+    kkt = np.max(np.abs(_project(r.u, grad, pb.span)), axis=1)
+    walked = r.status != OptStatus.NO_GAIT
+    return Optimum(
+        params=_with_values(start, vary, jnp.asarray(r.theta)),
+        theta=r.theta,
+        metrics=r.ev.metrics,
+        status=r.status.astype(np.int32),
+        evaluations=r.evaluations,
+        steps=r.steps,
         constraints=np.where(walked[:, None], g, np.inf),
         multipliers=np.where(walked[:, None], mu_hat, 0.0),
         kkt=np.where(walked, kkt, np.inf),
         vary=vary,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class _Problem:
+    """What stays fixed while a batch of B problems is optimised (arrays with leading axis B)."""
+
+    objective: str
+    bound: np.ndarray  # (B,) the constraint's bound: the mCoT cap or the least speed
+    margin: float
+    refs: np.ndarray  # (B,) the objective at the start, its scale
+    lo: np.ndarray  # (B, n) lower bounds of theta
+    span: np.ndarray  # (B, n) hi - lo
+    settings: OptimiseSettings
+    rprop: optax.GradientTransformation
+    run: object  # (theta, q_guess) -> Evaluation
+
+    def constraints(self, ev):
+        """``_constraints`` of ``ev`` for these problems: ``g, df, dg``."""
+        return _constraints(ev, self.objective, self.bound, self.margin, self.refs)
+
+
+@dataclasses.dataclass
+class _Run:
+    """The optimiser's state per problem between iterations (numpy, leading axis B)."""
+
+    theta: np.ndarray  # (B, n) the last accepted point
+    u: np.ndarray  # (B, n) the same in the unit box
+    ev: Evaluation  # at theta
+    status: np.ndarray  # (B,) OptStatus, or _RUNNING
+    evaluations: np.ndarray  # (B,) evaluations spent
+    steps: np.ndarray  # (B,) accepted steps
+    state: optax.ScaleByRpropState  # Rprop's step sizes and last steps, (B, n)
+    mu: np.ndarray  # (B, 2) the multipliers
+    rho: np.ndarray  # (B,) the penalty weight
+    violation: np.ndarray  # (B,) the largest violation at the last multiplier update
+    outer: np.ndarray  # (B,) multiplier updates so far
+    trust: np.ndarray  # (B,) the backtracking's trust factor in (0, 1]
+    edge: np.ndarray  # (B,) bool: at the edge of the walking region (to xtol)
+
+
+def _end_inner_solves(pb: _Problem, r: _Run) -> np.ndarray:
+    """Where L_rho is minimised (stationary to ``xtol``, or at the region's edge): stop at a KKT
+    point, for infeasibility or a spent budget (module docstring, "Stopping"), else update the
+    multipliers and restart Rprop; repeated until every running problem has a step to take, since
+    an update needs no evaluation. Updates ``r``; returns the projected gradient of L_rho (B, n)."""
+    s = pb.settings
+    g, df, dg = pb.constraints(r.ev)
+    running = r.status == _RUNNING
+    while True:
+        grad, mu_hat = _lagrangian(df, dg, g, r.mu, r.rho, pb.span)
+        pg = _project(r.u, grad, pb.span)
+        inner_done = running & (r.edge | np.all((r.state.step_sizes < s.xtol) | (pg == 0), axis=1))
+        if not np.any(inner_done):
+            return pg
+        feasible = np.max(g, axis=1) <= s.feas_tol
+        complementary = np.all(mu_hat * np.abs(g) <= s.feas_tol, axis=1)
+        kkt_point = inner_done & feasible & complementary
+        interior = np.where(_is_smooth(r.ev, mu_hat), OptStatus.CONVERGED, OptStatus.NOT_SMOOTH)
+        status = np.where(kkt_point, np.where(r.edge, OptStatus.LEFT_WALKING_REGION, interior), r.status)
+        status = np.where(inner_done & ~kkt_point & ~feasible & (r.rho >= s.rho_max), OptStatus.INFEASIBLE, status)
+        r.status = np.where(inner_done & (r.outer >= s.max_outer), _final(g, s, OptStatus.MAX_EVALS), status)
+        update = inner_done & (r.status == _RUNNING)
+        worst = np.max(np.maximum(g, 0.0), axis=1)
+        r.rho = np.where(update & (worst > 0.25 * r.violation), np.minimum(r.rho * s.rho_growth, s.rho_max), r.rho)
+        r.violation = np.where(update, worst, r.violation)
+        r.mu = np.where(update[:, None], mu_hat, r.mu)
+        r.outer = r.outer + update
+        restart = optax.ScaleByRpropState(np.full_like(r.u, s.restart_step), np.zeros_like(r.u))
+        r.state = _select(update, restart, r.state)
+        r.trust = np.where(update, 1.0, r.trust)
+        r.edge &= ~update
+        running = r.status == _RUNNING
+
+
+def _backtrack(pb: _Problem, r: _Run, step: np.ndarray, new_state) -> None:
+    """Take the Rprop ``step`` (B, n) of every running problem, backtracking (module docstring) a
+    trial that leaves the walking region: retried from the last good point with one moving
+    coordinate held, in turn from the largest move (``hold`` counts the coordinates tried), then
+    with the trust factor halved. Updates ``r``."""
+    s = pb.settings
+    size = len(r.status)
+    moving = np.sum(step != 0, axis=1)
+    order = np.argsort(-np.abs(step), axis=1)
+    hold = np.zeros(size, np.int64)
+    pending = r.status == _RUNNING
+    while np.any(pending):
+        keep = np.ones_like(step, dtype=bool)
+        held = hold > 0
+        keep[np.flatnonzero(held), order[held, hold[held] - 1]] = False
+        u_trial = np.clip(r.u - r.trust[:, None] * step * keep, 0.0, 1.0)
+        theta_trial = pb.lo + pb.span * u_trial
+        # Newton's start: the current q* moved along its tangent dq*/dtheta.
+        guess = r.ev.metrics.q + np.einsum("bin,bn->bi", r.ev.d_q, theta_trial - r.theta)
+        # Problems not pending repeat a pending one's inputs; their results are dropped.
+        index = np.where(pending, np.arange(size), np.argmax(pending))
+        trial = pb.run(theta_trial[index], guess[index])
+        r.evaluations = r.evaluations + pending
+        ok = pending & walks(trial)
+        r.ev = _select(ok, trial, r.ev)
+        r.theta, r.u = np.where(ok[:, None], theta_trial, r.theta), np.where(ok[:, None], u_trial, r.u)
+        # Rprop's state moves on for the coordinates that moved.
+        moved = ok[:, None] & keep
+        r.state = jax.tree_util.tree_map(lambda a, b: np.where(moved, a, b), new_state, r.state)
+        r.steps = r.steps + ok
+        failed = pending & ~ok
+        hold = np.where(failed & (moving >= 2) & (hold < moving), hold + 1, 0)
+        r.trust = np.where(ok, np.minimum(1.0, 2 * r.trust), np.where(failed & (hold == 0), 0.5 * r.trust, r.trust))
+        pending = failed
+        # At the edge: L_rho is minimised within the walking region (see "Stopping").
+        r.edge |= pending & np.all(np.abs(r.u - np.clip(r.u - r.trust[:, None] * step, 0.0, 1.0)) < s.xtol, axis=1)
+        spent = (r.status == _RUNNING) & (r.evaluations >= s.max_evals)
+        r.status = np.where(spent, _final(pb.constraints(r.ev)[0], s, OptStatus.MAX_EVALS), r.status)
+        pending &= (r.status == _RUNNING) & ~r.edge
 
 
 def _rprop_step(rprop, pg, state):

@@ -67,9 +67,8 @@ from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.solver import SolverConfig
 from ..model import guards
 from ..model.params import PARAMETER_FIELDS
-from ..model.spring import impeding_force, propulsive_force
 from ..model.status import PushoffClass, Status
-from .gait import FixedPoint, fixed_point, return_map
+from .gait import FixedPoint, fixed_point_jit, return_map
 
 
 class Smoothness(enum.IntEnum):
@@ -188,11 +187,6 @@ def _jet(q, params, period: int, config: SolverConfig):
 
 
 @eqx.filter_jit
-def _newton(q0, params, period, config, tol, max_iter):
-    return fixed_point(q0, params, period, config, tol, max_iter)
-
-
-@eqx.filter_jit
 def _primal(q, params, period, config):
     return _jet(q, params, period, config)
 
@@ -303,7 +297,7 @@ def gait_fixed_point(
 def _solve(params, q_guess, period, config, tol, max_iter) -> FixedPoint:
     """Newton's ``FixedPoint``, every field a constant to autodiff."""
     q_guess = jax.lax.stop_gradient(jnp.asarray(q_guess, jnp.float64))
-    return jax.lax.stop_gradient(_newton(q_guess, jax.lax.stop_gradient(params), period, config, tol, max_iter))
+    return jax.lax.stop_gradient(fixed_point_jit(q_guess, jax.lax.stop_gradient(params), period, config, tol, max_iter))
 
 
 def _check_one_walker(params, q_guess, name):
@@ -368,8 +362,7 @@ def _step_margin(info, record, p):
     # The pushoff start is the later of two conditions (guards.pushoff_guard is their max):
     # where both hold at once the start time switches from one to the other with a kink.
     y = seg.y0[jnp.argmax(seg.extending)]
-    enabled = -(y[0] + p.trig)
-    overcome = (impeding_force(y, p) - propulsive_force(y, p)) / (p.m_b * p.g)
+    enabled, overcome = guards.pushoff_conditions(y, p)
     kink = jnp.where(ext, jnp.abs(enabled - overcome), jnp.inf)
     return jnp.where(p.r0 > 0, jnp.minimum(margin, jnp.minimum(lead, kink)), margin)
 

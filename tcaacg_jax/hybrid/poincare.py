@@ -36,6 +36,7 @@ from ..model.heel_strike import heel_strike
 from ..model.liftoff import liftoff_state, min_swing_angle, stance_start
 from ..model.params import Params
 from ..model.status import PushoffClass, Status
+from .blocks import padded
 from .solver import SolverConfig
 from .stance import Segment, single_support
 
@@ -291,8 +292,8 @@ def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: 
     A member that fails carries its status and the others are unaffected."""
     n = qs.shape[0]
     size = min(chunk, n)
-    pad = -n % size  # pad with copies of the first member: one chunk shape, one compile
-    padded = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), (qs, params))
+    index = padded(np.arange(n), size)  # one chunk shape, one compile
+    rows = jax.tree_util.tree_map(lambda x: x[index], (qs, params))
     advance = step_forward(map_step, config)
-    out = jax.lax.map(lambda a: advance(a[0], a[1]), padded, batch_size=size)
+    out = jax.lax.map(lambda a: advance(a[0], a[1]), rows, batch_size=size)
     return jax.tree_util.tree_map(lambda x: x[:n], out)

@@ -32,13 +32,17 @@ def stance_load_guard(y, p, extending):
     return stance_load(y, p, extending) / (p.m_b * p.g)
 
 
+def pushoff_conditions(y, p):
+    """The two conditions of the pushoff start, each <= 0 when met: ``-(theta_s + trig)`` (the
+    spring is enabled, ``-theta_s < trig``) and ``(F_i - F_p) / (m_b g)`` (the spring force beats
+    the leg load, ``F_p > F_i``)."""
+    return -(y[0] + p.trig), (impeding_force(y, p) - propulsive_force(y, p)) / (p.m_b * p.g)
+
+
 def pushoff_guard(y, p):
-    """``max(-(theta_s + trig), (F_i - F_p) / (m_b g))``: <= 0 exactly when the spring is
-    enabled (``-theta_s < trig``) *and* the spring force beats the leg load (``F_p > F_i``).
-    A max of two continuous functions, so it is continuous whichever condition comes last."""
-    enabled = -(y[0] + p.trig)
-    overcome = (impeding_force(y, p) - propulsive_force(y, p)) / (p.m_b * p.g)
-    return jnp.maximum(enabled, overcome)
+    """The later of the ``pushoff_conditions``, their max: <= 0 exactly when both are met. A max of
+    two continuous functions, so it is continuous whichever condition comes last."""
+    return jnp.maximum(*pushoff_conditions(y, p))
 
 
 def compressed_stop_guard(r, p):
