@@ -154,7 +154,9 @@ class WalkerAnimation:
         import matplotlib.pyplot as plt  # here, so that importing the package (which exports animate) loads no pyplot
 
         self.fig = plt.figure(figsize=figsize, dpi=dpi)
-        grid = self.fig.add_gridspec(1, 2, width_ratios=(1.7, 1.0), left=0.02, right=0.98, bottom=0.16, top=0.88)
+        grid = self.fig.add_gridspec(
+            1, 2, width_ratios=(1.7, 1.0), left=0.01, right=0.98, bottom=0.16, top=0.88, wspace=0.22
+        )
         ax = self.fig.add_subplot(grid[0])
         self.ax, self.panel = ax, self.fig.add_subplot(grid[1])
         ax.set_aspect("equal")
@@ -173,7 +175,9 @@ class WalkerAnimation:
         self.label = ax.text(
             0.02, 0.98, "", transform=ax.transAxes, ha="left", va="top", fontsize=10, family="monospace"
         )
-        self._view = 1.1 * l
+        # the view follows the hip: 1.42 l high (ground to above the hip), as wide as the panel allows
+        box = ax.get_position(original=True)
+        self._view = 0.5 * 1.42 * l * (box.width * figsize[0]) / (box.height * figsize[1])
         self._panel_step = -1
         self._setup_panel()
 
@@ -191,21 +195,28 @@ class WalkerAnimation:
     def _setup_panel(self):
         ax = self.panel
         ax.set_xlabel("time since liftoff [s]", fontsize=8)
-        ax.set_title("forces on the stance leg [N]", fontsize=9)
+        ax.set_ylabel("force on the stance leg [N]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         push_label = r"$F_p$" if self.spring else r"$m_b L\dot\theta_s^2$"
         self.push_line = ax.plot([], [], color="C3", lw=1.3, label=push_label)[0]
         self.impede_line = ax.plot([], [], color="C0", lw=1.3, label=r"$F_i$")[0]
         self.cursor = ax.axvline(0.0, color="k", lw=1)
-        self.trigger_mark = ax.axvline(np.nan, color="C1", ls="--", lw=1, label="trigger")
-        self.pushoff_span = ax.axvspan(0, 0, color=PUSHOFF_COLOUR, alpha=0.3, lw=0, label="SSP")
-        self.ds_span = ax.axvspan(0, 0, color=DS_COLOUR, alpha=0.6, lw=0, label="DS")
-        ax.legend(fontsize=7, loc="upper left", ncol=2)
+        # in the legend only what some stride has: a trigger instant, pushoff in SS, double support
+        has = lambda test: any(test(s) for s in self.strides)
+        label = lambda text, shown: text if shown else "_nolegend_"
+        trigger = label("trigger", has(lambda s: np.isfinite(s.trigger_time)))
+        self.trigger_mark = ax.axvline(np.nan, color="C1", ls="--", lw=1, label=trigger)
+        ssp = label("SSP", has(lambda s: np.any(s.phase == 1)))
+        self.pushoff_span = ax.axvspan(0, 0, color=PUSHOFF_COLOUR, alpha=0.3, lw=0, label=ssp)
+        self.ds_span = ax.axvspan(
+            0, 0, color=DS_COLOUR, alpha=0.6, lw=0, label=label("DS", has(lambda s: np.any(s.phase == 2)))
+        )
+        ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=5, frameon=False, handlelength=1.2)
         values = np.concatenate([np.concatenate(self._forces(s)[1:]) for s in self.strides])
         values = values[np.isfinite(values)]
         pad = 0.08 * (values.max() - values.min() + 1e-9)
-        ax.set_ylim(values.min() - pad, values.max() + 3 * pad)
+        ax.set_ylim(values.min() - pad, values.max() + pad)
         ax.set_xlim(0.0, max(s.t[-1] for s in self.strides))
 
     def _show_stride(self, i: int):
