@@ -9,6 +9,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .model.params import MODES, PUSHOFF_TIMINGS
+
 
 def _configure_process():
     """The command line's process settings: JAX's persistent compilation cache, Equinox's runtime
@@ -273,7 +275,14 @@ def _add_param_flags(parser, ranges=False):
     for flag, (_, text) in PARAM_FLAGS.items():
         extra = " or a range start:stop:count (start < stop)" if ranges else ""
         parser.add_argument(flag, type=kind, default=None, help=text + extra)
-    parser.add_argument("--mode", choices=["spring", "impulsive", "passive"], default="spring", help="pushoff mode")
+    parser.add_argument("--mode", choices=MODES, default="spring", help="pushoff mode")
+    parser.add_argument(
+        "--pushoff-timing",
+        choices=PUSHOFF_TIMINGS,
+        default=None,
+        help="with --mode impulsive: the impulse just before heel strike (pre, the default), after it with the "
+        "front foot unilateral (post: flight) or pinned (post_pinned, Kuo 2002), or with it (simultaneous)",
+    )
 
 
 def _value_or_range(text):
@@ -306,15 +315,18 @@ def _param_values(args):
 
 
 def _params(args):
-    return checked_params(args.mode, _param_values(args))
+    return checked_params(args.mode, _param_values(args), args.pushoff_timing)
 
 
-def checked_params(mode, values):
-    """``Params(mode=mode, **values)``, a value out of range reported as a CliError naming its flag."""
+def checked_params(mode, values, pushoff_timing=None):
+    """``Params(mode=mode, pushoff_timing=..., **values)``, a value out of range reported as a CliError
+    naming its flag; a pushoff timing (``None``: the default) with a mode other than impulsive is a mistake."""
     from .model.params import Params
 
+    if pushoff_timing is not None and mode != "impulsive":
+        raise CliError("--pushoff-timing", f"applies to --mode impulsive only, got --mode {mode}")
     try:
-        return Params(mode=mode, **values)
+        return Params(mode=mode, pushoff_timing=pushoff_timing or "pre", **values)
     except ValueError as err:
         match = re.match(r"parameter (\w+) ", str(err))
         flags = {field: flag for flag, (field, _) in PARAM_FLAGS.items()}
@@ -493,11 +505,12 @@ def _atlas(args):
         axes = {k: _value_or_range(v) for k, v in DEFAULT_ATLAS.items()}
     scalars = {k: v for k, v in values.items() if k not in axes}
     grid = np.meshgrid(*axes.values(), indexing="ij")
-    checked_params(args.mode, {**scalars, **{k: g.ravel() for k, g in zip(axes, grid)}})
+    checked_params(args.mode, {**scalars, **{k: g.ravel() for k, g in zip(axes, grid)}}, args.pushoff_timing)
     ds = sweep(
         axes,
         scalars,
         mode=args.mode,
+        pushoff_timing=args.pushoff_timing or "pre",
         workers=args.workers,
         store=args.store,
         n_iter=args.iter,
@@ -544,11 +557,16 @@ def load_curves(flag, path):
     return curves
 
 
+# The atlases of the impulsive pushoff's other timings in make_figures (paper.figures.MODELS).
+FIGURE_TIMINGS = ("impulsive_post", "impulsive_post_pinned", "impulsive_simultaneous")
+
+
 def _figures(args):
     from .paper.figures import make_figures
 
     check_folder("--out", args.out)
-    given = {name: getattr(args, f"atlas_{name}") for name in ("k100", "k300", "impulsive", "basins_k100")}
+    names = ("k100", "k300", "impulsive", "basins_k100", *FIGURE_TIMINGS)
+    given = {name: getattr(args, f"atlas_{name}") for name in names}
     for name, path in given.items():
         if path:
             load_atlas(f"--atlas-{name.replace('_', '-')}", path)
@@ -650,9 +668,9 @@ def _continue(args):
     if args.plot:
         check_figure_path("--plot", args.plot)
     values = _param_values(args)
-    params = checked_params(args.mode, {**values, args.along: args.start})
+    params = checked_params(args.mode, {**values, args.along: args.start}, args.pushoff_timing)
     try:
-        checked_params(args.mode, {**values, args.along: args.stop})
+        checked_params(args.mode, {**values, args.along: args.stop}, args.pushoff_timing)
     except CliError as err:
         raise CliError("--to", str(err)) from None
     q0 = check_q0(args.q0, params)
@@ -668,8 +686,8 @@ def _continue(args):
             raise CliError(
                 "--from2", f"the range {args.start2:g}..{args.stop2:g} must hold {args.two_param} = {here:g}"
             )
-        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.start2})
-        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.stop2})
+        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.start2}, args.pushoff_timing)
+        checked_params(args.mode, {**values, args.along: args.start, args.two_param: args.stop2}, args.pushoff_timing)
     result = continue_branch(params, args.along, args.stop, q0=q0, period=args.period, switch=not args.no_switch)
     two = None
     if args.two_param is not None:
@@ -819,7 +837,7 @@ def build_parser():
         default="small",
         help="atlas grids: small (default, minutes) or paper (0.001 m x 0.01 rad, hours on 2 cores)",
     )
-    for name in ("k100", "k300", "impulsive", "basins-k100"):
+    for name in ("k100", "k300", "impulsive", "basins-k100", *(n.replace("_", "-") for n in FIGURE_TIMINGS)):
         figs.add_argument(f"--atlas-{name}", default=None, metavar="FILE.nc", help=f"reuse this saved {name} atlas")
     figs.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)"

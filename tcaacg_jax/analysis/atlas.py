@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.params import PARAMETER_FIELDS as FIELDS
 from ..model.params import Params
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
-from .sensitivity import PARAMETER_FIELDS as FIELDS
 from .store import load_chunk, save_chunk, store_key
 
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
@@ -59,7 +59,14 @@ class InProcessExecutor(Executor):
 
 
 def solve_chunk(
-    kind: str, qs: np.ndarray, periods: np.ndarray, sources: dict, fields: dict, mode: str, n_iter: int
+    kind: str,
+    qs: np.ndarray,
+    periods: np.ndarray,
+    sources: dict,
+    fields: dict,
+    mode: str,
+    n_iter: int,
+    pushoff_timing: str = "pre",
 ) -> dict:
     """One chunk of an atlas (top-level, so that worker processes can run it).
 
@@ -67,7 +74,8 @@ def solve_chunk(
     solved walkers ``sources`` whose period-``periods`` orbits pass through ``qs``
     (``attractor.continued_attractors``). ``kind == "search"``: ``find_gait`` at each walker
     (``qs``, ``periods``, ``sources`` unused), its gait then measured as a continued one from
-    itself; ``found`` marks the walkers where it found one."""
+    itself; ``found`` marks the walkers where it found one. ``mode`` and ``pushoff_timing``: the
+    walkers' static ``Params`` fields."""
     import jax
     import jax.numpy as jnp
 
@@ -77,7 +85,7 @@ def solve_chunk(
     if os.environ.get("TCAACG_CACHE") and jax.config.jax_compilation_cache_dir != os.environ["TCAACG_CACHE"]:
         jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    target = Params(mode=mode, **fields)
+    target = Params(mode=mode, pushoff_timing=pushoff_timing, **fields)
     if kind == "search":
         from .gait import find_gait
 
@@ -96,7 +104,9 @@ def solve_chunk(
                 out[name][pick] = np.asarray(getattr(got, name))
         out["found"] = found
         return out
-    got = continued_attractors(jnp.asarray(qs), periods, Params(mode=mode, **sources), target, n_iter)
+    got = continued_attractors(
+        jnp.asarray(qs), periods, Params(mode=mode, pushoff_timing=pushoff_timing, **sources), target, n_iter
+    )
     return {name: np.asarray(getattr(got, name)) for name in OUTPUTS}
 
 
@@ -186,7 +196,16 @@ def atlas(
                 periods = np.array(
                     [seeds[ij][1] if starts[ij] is None else result["period"][starts[ij]] for ij in chunk]
                 )
-            task = (kind, qs, periods, point_fields(sources), point_fields(chunk), base.mode, n_iter)
+            task = (
+                kind,
+                qs,
+                periods,
+                point_fields(sources),
+                point_fields(chunk),
+                base.mode,
+                n_iter,
+                base.pushoff_timing,
+            )
             futures.append((chunk, path, None, executor.submit(solve_chunk, *task)))
         for chunk, path, out, future in futures:
             if future is not None:
@@ -245,6 +264,8 @@ def _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search) -> str:
     spec = {
         "base": {f: float(getattr(base, f)) for f in FIELDS},
         "mode": base.mode,
+        # Only where it is not the default, so the chunk files of earlier sweeps keep their names.
+        **({"pushoff_timing": base.pushoff_timing} if base.pushoff_timing != "pre" else {}),
         "axes": {k: np.asarray(v, np.float64).round(15).tolist() for k, v in axes.items()},
         "seeds": {str(k): [np.asarray(q, np.float64).round(15).tolist(), int(p)] for k, (q, p) in seeds.items()},
         "n_iter": n_iter,
@@ -272,6 +293,7 @@ def to_dataset(result: dict, base, axes: dict):
     attrs = {f: float(getattr(base, f)) for f in FIELDS if f not in axes}
     attrs.update(
         mode=base.mode,
+        pushoff_timing=base.pushoff_timing,
         tcaacg_jax_version=version("tcaacg_jax"),
         status_names=",".join(STATUS_NAMES),
         pushoff_class_names=",".join(PUSHOFF_CLASS_NAMES),
@@ -291,6 +313,7 @@ def sweep(
     log=None,
     executor: Executor | None = None,
     search: bool = True,
+    pushoff_timing: str = "pre",
 ):
     """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
     run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
@@ -301,7 +324,8 @@ def sweep(
     the coarse search misses some walking points). ``workers > 1`` runs chunks in that many
     processes: those of ``executor`` if given (so several sweeps share its compiled programs),
     else of a pool spawned for this sweep. ``log``: a callable for one-line messages.
-    ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``)."""
+    ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``).
+    ``mode``, ``pushoff_timing``: the walker's static ``Params`` fields."""
     from .gait import find_gait
 
     scalars = dict(scalars or {})
@@ -311,12 +335,14 @@ def sweep(
         raise ValueError(f"an atlas sweeps one or two parameters, got {names}")
     # Check every grid value once, as a batch, before any work.
     grid = np.meshgrid(*axes.values(), indexing="ij")
-    Params(mode=mode, **scalars, **{n: g.ravel() for n, g in zip(names, grid)})
+    Params(mode=mode, pushoff_timing=pushoff_timing, **scalars, **{n: g.ravel() for n, g in zip(names, grid)})
     shape = tuple(len(axes[n]) for n in names)
     cells = sorted(np.ndindex(shape), key=lambda ij: sum((i - (n - 1) / 2) ** 2 for i, n in zip(ij, shape)))
     quarter = max(1, len(cells) // 4)
     for seed in cells[:3] + cells[quarter::quarter]:
-        base = Params(mode=mode, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)})
+        base = Params(
+            mode=mode, pushoff_timing=pushoff_timing, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)}
+        )
         if log is not None:
             log("seed: searching a gait at " + ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, seed)))
         gait = find_gait(base)
@@ -352,7 +378,13 @@ def point_params(ds, index: tuple) -> Params:
     dims = ds["status"].dims
     values = {f: float(ds.attrs[f]) for f in FIELDS if f in ds.attrs}
     values.update({d: float(ds[d].values[i]) for d, i in zip(dims, index)})
-    return Params(mode=ds.attrs.get("mode", "spring"), **values)
+    return Params(**dataset_statics(ds), **values)
+
+
+def dataset_statics(ds) -> dict:
+    """The static ``Params`` fields of an atlas dataset's walker (``mode``, ``pushoff_timing``; the
+    defaults where a dataset written before them lacks them)."""
+    return {"mode": ds.attrs.get("mode", "spring"), "pushoff_timing": ds.attrs.get("pushoff_timing", "pre")}
 
 
 def stable_mask(ds) -> np.ndarray:

@@ -38,7 +38,7 @@ from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.solver import SolverConfig
 from ..model.params import Params
 from ..model.status import Status
-from .atlas import FIELDS, stable_mask
+from .atlas import FIELDS, dataset_statics, stable_mask
 from .attractors import MAX_PERIOD
 from .gait import walk_tail
 
@@ -307,7 +307,7 @@ def atlas_basins(
         basin = basins_batch(
             ds["fixed_point"].values[index],
             ds["period"].values[index],
-            Params(mode=ds.attrs.get("mode", "spring"), **fields),
+            Params(**dataset_statics(ds), **fields),
             half_width,
             n,
             n_steps,

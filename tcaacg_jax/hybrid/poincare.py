@@ -107,6 +107,8 @@ def step(q, p: Params, config: SolverConfig):
 
     hit = heel_strike(stance.y, p, stance.extending)
     status = jnp.where(struck & hit.stall, Status.STALL, status)
+    # An impulsive pushoff that would need the front leg to pull (timings post, simultaneous).
+    status = jnp.where((status == Status.OK) & hit.flight, Status.FLIGHT, status)
     # A front leg already in tension when double support would begin: the walker takes off.
     status = jnp.where(
         (status == Status.OK) & (p.r0_eff > 0) & (guards.front_load_guard(hit.z, hit.d, p) <= 0), Status.FLIGHT, status

@@ -15,6 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 MODES = ("spring", "impulsive", "passive")
+# When the impulsive pushoff acts against the collision (docs/model.md, "Impulsive pushoff timing").
+PUSHOFF_TIMINGS = ("pre", "post", "post_pinned", "simultaneous")
 
 # name -> (default, lower, upper, lower_open, upper_open, description of the valid range)
 _FIELDS = {
@@ -28,6 +30,7 @@ _FIELDS = {
     "slope": (0.0, -0.5, 0.5, False, False, "-0.5 <= slope <= 0.5 (rad)"),
     "energy": (0.0, 0.0, math.inf, False, True, "energy >= 0 (J)"),
 }
+PARAMETER_FIELDS = tuple(_FIELDS)  # the numeric fields, in order
 
 
 def _is_concrete(x) -> bool:
@@ -46,8 +49,13 @@ class Params(eqx.Module):
         slope: downhill slope gamma [rad].
         energy: energy per step E [J] of the impulsive pushoff (impulsive mode).
         mode: ``"spring"`` (the TC-AACG ankle spring), ``"impulsive"`` (Kuo 2002 pushoff
-            of energy E just before heel strike, rigid legs) or ``"passive"`` (rigid legs,
+            of energy E at heel strike, rigid legs) or ``"passive"`` (rigid legs,
             no actuation). Static: it selects code, so it is not batched.
+        pushoff_timing: when the impulsive pushoff acts (impulsive mode only; static):
+            ``"pre"`` (the default: just before heel strike), ``"post"`` (after the collision,
+            the front foot a unilateral contact: ``flight`` for any E > 0), ``"post_pinned"``
+            (after the collision, the front foot pinned as in Kuo 2002) or ``"simultaneous"``
+            (with the collision). Other modes take only the default.
 
     Building a ``Params`` from concrete values checks every field and raises
     ``ValueError`` naming the parameter and its valid range.
@@ -63,6 +71,7 @@ class Params(eqx.Module):
     slope: jax.Array
     energy: jax.Array
     mode: str = eqx.field(static=True)
+    pushoff_timing: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -77,9 +86,14 @@ class Params(eqx.Module):
         slope=0.0,
         energy=0.0,
         mode: str = "spring",
+        pushoff_timing: str = "pre",
     ):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if pushoff_timing not in PUSHOFF_TIMINGS:
+            raise ValueError(f"pushoff_timing must be one of {PUSHOFF_TIMINGS}, got {pushoff_timing!r}")
+        if mode != "impulsive" and pushoff_timing != "pre":
+            raise ValueError(f"pushoff_timing {pushoff_timing!r} needs mode='impulsive', got mode={mode!r}")
         values = dict(m_b=m_b, l=l, g=g, b=b, k=k, r0=r0, trig=trig, slope=slope, energy=energy)
         if all(_is_concrete(v) for v in values.values()):
             _check(values, mode)
@@ -87,6 +101,7 @@ class Params(eqx.Module):
         for name, value in zip(values, arrays):
             setattr(self, name, value)
         self.mode = mode
+        self.pushoff_timing = pushoff_timing
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -100,7 +115,8 @@ class Params(eqx.Module):
 
     @property
     def energy_per_step(self) -> jax.Array:
-        """Energy put in each step [J]: 1/2 k r0^2 (spring), E (impulsive), 0 (passive)."""
+        """Energy put in each step [J], the actuator's positive work: 1/2 k r0^2 (spring), E (impulsive, every
+        pushoff timing: the trailing-leg impulse is sized so that its work is E), 0 (passive)."""
         if self.mode == "spring":
             return 0.5 * self.k * self.r0**2
         if self.mode == "impulsive":
@@ -111,6 +127,7 @@ class Params(eqx.Module):
         """A copy with some fields changed (checked like a new ``Params``)."""
         fields = {name: getattr(self, name) for name in _FIELDS}
         fields["mode"] = self.mode
+        fields["pushoff_timing"] = self.pushoff_timing
         fields.update(changes)
         return Params(**fields)
 

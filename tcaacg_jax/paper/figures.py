@@ -10,16 +10,19 @@ basins of the k = 100 atlas (netCDF files in ``out``, or given). Then it writes
   basin of p* in (theta_s', theta_n');
 - ``fig6_fronts``: the (mCoT, speed) of every stable gait of the three models and their
   Pareto fronts;
+- ``fig6_timings``: the same with the impulsive pushoff at each timing (``Params.pushoff_timing``:
+  ``pre``, the atlas above, ``post``, ``post_pinned``, ``simultaneous``), where the resolution
+  gives those atlases a grid (``small`` and ``paper`` do);
 
 each as PNG and PDF, and ``numbers.json``: the paper's numbers, the sample points and the
-comparison of the fronts.
+comparison of the fronts (``compare_timings``: k = 300 and k = 100 against each timing).
 
 Resolutions (``RESOLUTIONS``): ``small`` (the default, minutes on a laptop) and ``paper``
 (the paper's grid spacing of 0.001 m in r0 and 0.01 rad in trig). The impulsive walker has no
 trigger, so its atlas is 1-D over the energy per step E, swept over the range of 1/2 k r0^2
 of the k = 100 atlas (0 to 1.28 J). The k = 300 atlas spans r0 up to 0.08 m: above r0 =
 0.06 m no stable gait was found (its energy 1/2 k r0^2 then exceeds the k = 100 walker's
-largest).
+largest). Every timing's atlas spans the same energies as the ``pre`` one.
 """
 
 import json
@@ -32,6 +35,9 @@ RESOLUTIONS = {
         "k100": {"r0": (0.0, 0.16, 33), "trig": (-0.6, 0.3, 19)},
         "k300": {"r0": (0.0, 0.08, 17), "trig": (-0.6, 0.3, 19)},
         "impulsive": {"energy": (0.0, 1.28, 33)},
+        "impulsive_post": {"energy": (0.0, 1.28, 33)},
+        "impulsive_post_pinned": {"energy": (0.0, 1.28, 33)},
+        "impulsive_simultaneous": {"energy": (0.0, 1.28, 33)},
         "basin_stride": 1,
         "slice_n": 31,
     },
@@ -39,16 +45,31 @@ RESOLUTIONS = {
         "k100": {"r0": (0.0, 0.16, 161), "trig": (-0.6, 0.3, 91)},
         "k300": {"r0": (0.0, 0.08, 81), "trig": (-0.6, 0.3, 91)},
         "impulsive": {"energy": (0.0, 1.28, 129)},
+        "impulsive_post": {"energy": (0.0, 1.28, 129)},
+        "impulsive_post_pinned": {"energy": (0.0, 1.28, 129)},
+        "impulsive_simultaneous": {"energy": (0.0, 1.28, 129)},
         "basin_stride": 5,
         "slice_n": 61,
     },
 }
-MODELS = {  # atlas name: (mode, fixed fields)
-    "k100": ("spring", {"k": 100.0}),
-    "k300": ("spring", {"k": 300.0}),
-    "impulsive": ("impulsive", {}),
+MODELS = {  # atlas name: (mode, fixed fields, pushoff timing)
+    "k100": ("spring", {"k": 100.0}, "pre"),
+    "k300": ("spring", {"k": 300.0}, "pre"),
+    "impulsive": ("impulsive", {}, "pre"),
+    "impulsive_post": ("impulsive", {}, "post"),
+    "impulsive_post_pinned": ("impulsive", {}, "post_pinned"),
+    "impulsive_simultaneous": ("impulsive", {}, "simultaneous"),
 }
-LABELS = {"k100": "k = 100 N/m", "k300": "k = 300 N/m", "impulsive": "impulsive pushoff"}
+PAPER_MODELS = ("k100", "k300", "impulsive")  # the three of the paper's Fig. 6, each atlas always made
+IMPULSIVE = tuple(name for name, (mode, _, _) in MODELS.items() if mode == "impulsive")
+LABELS = {
+    "k100": "k = 100 N/m",
+    "k300": "k = 300 N/m",
+    "impulsive": "impulsive pushoff",
+    "impulsive_post": "impulsive, post (front foot unilateral)",
+    "impulsive_post_pinned": "impulsive, post, front foot pinned",
+    "impulsive_simultaneous": "impulsive, simultaneous",
+}
 
 
 def _save(fig, out: Path, name: str, written: list):
@@ -60,59 +81,98 @@ def _save(fig, out: Path, name: str, written: list):
     plt.close(fig)
 
 
+def _resolution(resolution) -> tuple[dict, str]:
+    """The grids of ``resolution`` (a key of ``RESOLUTIONS`` or a dict of that form) and its name."""
+    if isinstance(resolution, dict):
+        return resolution, "custom"
+    if resolution in RESOLUTIONS:
+        return RESOLUTIONS[resolution], resolution
+    raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)} or a dict like them, got {resolution!r}")
+
+
+def _load_or(name: str, path: Path, compute, log, note: str):
+    """The dataset ``name`` saved at ``path``, else ``compute()``, saved there."""
+    import xarray as xr
+
+    if path.exists():
+        log(f"{name}: reusing {path}")
+        return xr.load_dataset(path)
+    log(f"{name}: computing ({note}) -> {path}")
+    ds = compute()
+    ds.to_netcdf(path)
+    return ds
+
+
+def model_atlases(
+    out, resolution="small", atlases: dict | None = None, workers: int = 1, log=print, names=tuple(MODELS)
+) -> tuple[dict, dict]:
+    """The atlases of ``MODELS`` named in ``names`` (a timing's only where the resolution gives it a grid),
+    each from ``atlases[name]`` (a path) or ``out/atlas_<name>.nc`` when there, else computed and saved
+    there, as ``make_figures`` does. Returns ``({name: dataset}, {name: why})``, the second for the
+    timings with no gait to start an atlas from (``post``: every E > 0 is ``flight``), searched again on
+    the next call."""
+    from ..analysis.atlas import process_pool, sweep
+
+    res, resolution = _resolution(resolution)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    given = {k: Path(v) for k, v in (atlases or {}).items()}
+    # One pool for every atlas: its processes compile the attractor programs once.
+    pool = process_pool(workers) if workers > 1 else None
+    ds, no_gait = {}, {}
+    try:
+        for name in names:
+            mode, fixed, timing = MODELS[name]
+            if name not in PAPER_MODELS and name not in res:
+                continue  # a timing the resolution gives no grid
+            axes = {k: np.linspace(*v) for k, v in res[name].items()}
+            try:
+                ds[name] = _load_or(
+                    name,
+                    given.get(name, out / f"atlas_{name}.nc"),
+                    lambda: sweep(
+                        axes, fixed, mode=mode, pushoff_timing=timing, workers=workers, log=log, executor=pool
+                    ),
+                    log,
+                    f"{resolution} resolution",
+                )
+            except ValueError as err:  # sweep found no gait to start from
+                if name in PAPER_MODELS:
+                    raise
+                no_gait[name] = str(err)
+                log(f"{name}: {err}")
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return ds, no_gait
+
+
 def make_figures(out, resolution: str = "small", atlases: dict | None = None, workers: int = 1, log=print) -> dict:
     """Write Figs. 3-6 and ``numbers.json`` into the folder ``out`` (created if needed).
 
     ``resolution``: a key of ``RESOLUTIONS``, or a dict of the same form. ``atlases``: ``{name: path}`` of saved atlases to
-    use (names ``k100``, ``k300``, ``impulsive``, ``basins_k100``), else ``out/atlas_<name>.nc``
-    is used when present and computed and saved when not. ``workers``: processes per atlas.
+    use (names ``k100``, ``k300``, ``impulsive``, ``basins_k100`` and the other timings' ``impulsive_post``,
+    ``impulsive_post_pinned``, ``impulsive_simultaneous``), else ``out/atlas_<name>.nc`` is used when present and
+    computed and saved when not (``model_atlases``). ``workers``: processes per atlas.
     Returns ``numbers.json``'s content."""
-    import xarray as xr
-
-    from ..analysis.atlas import point_params, process_pool, sweep
+    from ..analysis.atlas import point_params
     from ..analysis.basins import basin_slice
     from ..analysis.pareto import compare_fronts, stable_gaits
     from ..plots.atlas import plot_atlas, plot_fronts, plot_metric
     from ..plots.basins import plot_basin_slice, plot_basins
     from .samples import fig3_samples, p_star, paper_numbers, paper_points
 
-    if isinstance(resolution, dict):
-        res, resolution = resolution, "custom"
-    elif resolution in RESOLUTIONS:
-        res = RESOLUTIONS[resolution]
-    else:
-        raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)} or a dict like them, got {resolution!r}")
+    res, resolution = _resolution(resolution)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    given = {k: Path(v) for k, v in (atlases or {}).items()}
-
-    def load_or(name, compute):
-        path = given.get(name, out / f"atlas_{name}.nc")
-        if path.exists():
-            log(f"{name}: reusing {path}")
-            return xr.load_dataset(path)
-        log(f"{name}: computing ({resolution} resolution) -> {path}")
-        ds = compute()
-        ds.to_netcdf(path)
-        return ds
-
-    # One pool for every atlas: its processes compile the attractor programs once.
-    pool = process_pool(workers) if workers > 1 else None
-    ds = {}
-    try:
-        for name, (mode, fixed) in MODELS.items():
-            axes = {k: np.linspace(*v) for k, v in res[name].items()}
-            ds[name] = load_or(name, lambda: sweep(axes, fixed, mode=mode, workers=workers, log=log, executor=pool))
-    finally:
-        if pool is not None:
-            pool.shutdown()
+    ds, no_gait = model_atlases(out, res, atlases, workers, log)
 
     def basins():
         from ..analysis.basins import atlas_basins
 
         return atlas_basins(ds["k100"], stride=res["basin_stride"], progress=True)
 
-    k100 = load_or("basins_k100", basins)
+    path = Path((atlases or {}).get("basins_k100", out / "atlas_basins_k100.nc"))
+    k100 = _load_or("basins_k100", path, basins, log, f"{resolution} resolution")
     written = []
     samples = fig3_samples(k100)
     _save(plot_atlas(k100, samples), out, "fig3_k100", written)
@@ -136,16 +196,15 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         _save(plot_basin_slice(codes, values, (0, 2), title=title), out, "fig5_slice_pstar", written)
 
     gaits = {name: stable_gaits(d) for name, d in ds.items()}
-    _save(
-        plot_fronts({LABELS[n]: g for n, g in gaits.items()}, {"p*": star[2:4]} if star else None),
-        out,
-        "fig6_fronts",
-        written,
-    )
+    pstar = {"p*": star[2:4]} if star else None
+    _save(plot_fronts({LABELS[n]: gaits[n] for n in PAPER_MODELS}, pstar), out, "fig6_fronts", written)
+    timings = compare_timings(ds, no_gait)
+    if len(timings) > 1:
+        _save(plot_timings(gaits, timings, pstar), out, "fig6_timings", written)
     versus = compare_fronts(gaits["k300"], gaits["impulsive"])
     numbers = {
         "resolution": resolution,
-        "grids": {name: {k: list(v) for k, v in res[name].items()} for name in MODELS},
+        "grids": {name: {k: list(v) for k, v in res[name].items()} for name in MODELS if name in res},
         "paper_numbers_k100": {k: v for k, v in paper_numbers(k100).items() if k != "max_stable_r0_by_trig"},
         "points": {name: dict(zip(("r0", "trig", "speed", "mcot"), p)) for name, p in points.items()},
         "p_star": None if star is None else dict(zip(("r0", "trig", "speed", "mcot", "basin_sum"), star)),
@@ -156,7 +215,87 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
             "costs": [float(versus["costs"].min()), float(versus["costs"].max())] if versus["costs"].size else None,
             "faster_fraction": versus["faster_fraction"],
         },
+        "fronts_by_timing": timings,
     }
     (out / "numbers.json").write_text(json.dumps(numbers, indent=2))
     log("written: " + ", ".join(p.name for p in written) + ", numbers.json")
     return numbers
+
+
+def _span(x) -> list | None:
+    return [float(np.min(x)), float(np.max(x))] if np.size(x) else None
+
+
+def _fraction(x: float) -> float | None:
+    return None if np.isnan(x) else float(x)
+
+
+def front_summary(a: dict, b: dict) -> dict:
+    """``pareto.compare_fronts(a, b)`` in numbers: the common speed range, the fraction of it where
+    ``a`` is cheaper and the span of those speeds; the same for the costs where ``a`` is faster;
+    and the paper's claim for ``a`` against ``b``: ``"yes"`` (cheaper at every common speed and
+    faster at every common cost), ``"no"`` (at none of either) or ``"partly"``."""
+    from ..analysis.pareto import compare_fronts
+
+    versus = compare_fronts(a, b)
+    cheaper, faster = versus["cheaper_fraction"], versus["faster_fraction"]
+    claim = "yes" if cheaper == 1 and faster == 1 else "no" if cheaper == 0 and faster == 0 else "partly"
+    return {
+        "speeds": _span(versus["speeds"]),
+        "cheaper_fraction": _fraction(cheaper),
+        "cheaper_speeds": _span(versus["speeds"][versus["mcot_a"] < versus["mcot_b"]]),
+        "costs": _span(versus["costs"]),
+        "faster_fraction": _fraction(faster),
+        "faster_costs": _span(versus["costs"][versus["speed_a"] > versus["speed_b"]]),
+        "claim": claim if versus["speeds"].size and versus["costs"].size else "no overlap",
+    }
+
+
+def compare_timings(ds: dict, no_gait: dict | None = None) -> dict:
+    """The paper's Fig. 6 claim at each impulsive pushoff timing: for each impulsive atlas in ``ds``
+    (``{name: dataset}`` with ``k100`` and ``k300``), its timing, its stable gaits, the largest
+    ``|impact loss - E| / E`` over its period-1 gaits (level ground: the energy balance), its
+    speed and mCoT ranges, and ``front_summary`` of k = 300 and of k = 100 against it (``None``
+    without stable gaits). ``no_gait``: ``{name: why}`` for timings whose atlas has no gait at all."""
+    from ..analysis.pareto import stable_gaits
+
+    rows = {}
+    for name in IMPULSIVE:
+        if name in ds:
+            d = ds[name]
+            g = stable_gaits(d)
+            one = (d["status"].values == 0) & (d["period"].values == 1) & (d["energy"].values > 0)
+            loss, energy = d["impact_loss"].values[one], d["energy"].values[one]
+            row = {
+                "stable_gaits": int(len(g["speed"])),
+                "balance": float(np.max(np.abs(loss - energy) / energy)) if one.any() else None,
+                "speed": _span(g["speed"]),
+                "mcot": _span(g["mcot"]),
+                "no_gait": None,
+            }
+            for spring in ("k300", "k100"):
+                row[spring] = front_summary(stable_gaits(ds[spring]), g) if len(g["speed"]) else None
+        elif name in (no_gait or {}):
+            row = {"stable_gaits": 0, "balance": None, "speed": None, "mcot": None, "no_gait": no_gait[name]}
+            row.update(k300=None, k100=None)
+        else:
+            continue
+        rows[name] = {"timing": MODELS[name][2], **row}
+    return rows
+
+
+def plot_timings(gaits: dict, timings: dict, points: dict | None = None, path=None):
+    """Fig. 6 with every impulsive timing: the stable gaits and fronts of k = 100, k = 300 and each
+    timing of ``timings`` (``compare_timings``) with gaits (``gaits``: ``{name: stable_gaits}``); the
+    timings without any named in the title. Returns the figure."""
+    from ..plots.atlas import plot_fronts
+    from ..plots.common import finish
+
+    shown = ["k100", "k300"] + [n for n, row in timings.items() if row["stable_gaits"]]
+    fig = plot_fronts({LABELS[n]: gaits[n] for n in shown}, points)
+    missing = [MODELS[n][2] for n, row in timings.items() if not row["stable_gaits"]]
+    title = "stable gaits and their Pareto fronts, impulsive pushoff at each timing"
+    if missing:
+        title += f"\nno stable gait: {', '.join(missing)}"
+    fig.axes[0].set_title(title, fontsize=9)
+    return finish(fig, path)
