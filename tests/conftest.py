@@ -63,9 +63,65 @@ def params_dict(p: "tc.Params") -> dict:
     return {**{n: float(getattr(p, n)) for n in PARAMETER_FIELDS}, "mode": p.mode}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _release_compiled_programs():
-    """Free each test module's compiled programs when it ends: one process holding every
-    program of the suite ran out of memory mappings (vm.max_map_count) and aborted."""
+def _memory_mappings() -> int:
+    with open("/proc/self/maps") as maps:
+        return sum(1 for _ in maps)
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+# Each compiled program of this model holds thousands of memory mappings (XLA:CPU maps its code
+# in many pieces; ~3,000 for one Newton solve), and a process that passes the kernel's
+# vm.max_map_count (65,530 here) aborts: that was the suite's "Fatal Python error: Aborted".
+# Programs are kept while they fit, so that tests in other modules reuse them, and released
+# once a worker holds a third of that limit or 3 GiB.
+_MAX_MAPPINGS = int(Path("/proc/sys/vm/max_map_count").read_text()) // 3 if Path("/proc/sys/vm").is_dir() else 0
+_MAX_RSS = 3 << 30
+_PEAK = {"mappings": 0, "rss": 0, "releases": 0}
+
+
+@pytest.fixture(autouse=True)
+def _bound_compiled_programs():
+    """After each test: release every compiled program (``jax.clear_caches``) when the process
+    is near the bounds above."""
     yield
-    jax.clear_caches()
+    if not _MAX_MAPPINGS:
+        return
+    mappings, rss = _memory_mappings(), _rss_bytes()
+    _PEAK["mappings"], _PEAK["rss"] = max(_PEAK["mappings"], mappings), max(_PEAK["rss"], rss)
+    if mappings > _MAX_MAPPINGS or rss > _MAX_RSS:
+        jax.clear_caches()
+        _PEAK["releases"] += 1
+
+
+def _peak_line(worker: str, peak: dict) -> str:
+    return (
+        f"[{worker}] peak memory mappings {peak['mappings']} (limit {3 * _MAX_MAPPINGS}), "
+        f"peak RSS {peak['rss'] / 2**30:.2f} GiB, compiled programs released {peak['releases']} times"
+    )
+
+
+_REPORTS = []
+
+
+def pytest_sessionfinish(session):
+    """Each test process's peak memory mappings and RSS, and how often it released its programs:
+    an xdist worker hands them to the controller (``pytest_testnodedown``)."""
+    if hasattr(session.config, "workeroutput"):
+        session.config.workeroutput["peak"] = dict(_PEAK)
+    elif _MAX_MAPPINGS and not _REPORTS and _PEAK["mappings"]:
+        _REPORTS.append(_peak_line("main", _PEAK))
+
+
+def pytest_testnodedown(node, error):
+    peak = getattr(node, "workeroutput", {}).get("peak")
+    if peak and _MAX_MAPPINGS:
+        _REPORTS.append(_peak_line(node.gateway.id, peak))
+
+
+def pytest_terminal_summary(terminalreporter):
+    for line in _REPORTS:
+        terminalreporter.write_line(line)
