@@ -398,7 +398,7 @@ def _animate(args):
         if gait.status != "ok":
             print(f"no gait found ({gait.search}): nothing to animate; pass --q0 to watch a walk from a state")
             return 1
-        start, what = np.array(gait.orbit), f"the period-{gait.period} gait"
+        start, what = np.array(gait.orbit), f"the period-{gait.period} gait (pushoff class {gait.pushoff_class})"
     else:
         start, what = q0, f"the walk from {args.q0}"
     strides = walk_strides(start, params, args.steps)
@@ -506,23 +506,51 @@ def _atlas(args):
     scalars = {k: v for k, v in values.items() if k not in axes}
     grid = np.meshgrid(*axes.values(), indexing="ij")
     checked_params(args.mode, {**scalars, **{k: g.ravel() for k, g in zip(axes, grid)}}, args.pushoff_timing)
+    client, workers = None, args.workers or os.cpu_count() or 1
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise CliError("--workers", "not with --scheduler: the cluster's workers run the chunks")
+        client, workers = _dask_client(args.scheduler)
     ds = sweep(
         axes,
         scalars,
         mode=args.mode,
         pushoff_timing=args.pushoff_timing or "pre",
-        workers=args.workers,
+        workers=workers,
         store=args.store,
         n_iter=args.iter,
         chunk_size=args.chunk,
         log=lambda line: print(line, file=sys.stderr),
         search=not args.no_search,
+        executor=None if client is None else client.get_executor(),
     )
+    if client is not None:
+        client.close()
     kept = "" if args.store is None else f"; the chunks are kept in --store {args.store}: a rerun resumes from them"
     save_output("--output", args.output, ds.to_netcdf, note=kept)
     ok = int(np.sum(ds["status"].values == 0))
     print(f"{ok} of {ds['status'].size} points walk; written to {args.output}")
     return 0
+
+
+def _dask_client(address):
+    """A ``dask.distributed`` client of the scheduler at ``address`` and how many chunks its
+    workers run at once (their threads), or CliError: no Dask, no scheduler there, no workers."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise CliError("--scheduler", "needs Dask: pip install 'dask[distributed]'") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, ValueError, TypeError) as err:
+        raise CliError("--scheduler", f"no Dask scheduler reached at {address} ({err})") from None
+    threads = sum(w["nthreads"] for w in client.scheduler_info()["workers"].values())
+    if not threads:
+        client.close()
+        raise CliError(
+            "--scheduler", f"the scheduler at {address} has no workers; start them with: dask worker {address}"
+        )
+    return client, threads
 
 
 def _plot(args):
@@ -791,8 +819,14 @@ def build_parser():
     sweep.add_argument(
         "--workers",
         type=positive_int,
-        default=os.cpu_count() or 1,
+        default=None,
         help="worker processes (default: one per core; 1 = in this process)",
+    )
+    sweep.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the chunks on the workers of this Dask distributed scheduler (e.g. tcp://host:8786) instead",
     )
     sweep.add_argument("--chunk", type=positive_int, default=128, help="points per vmapped chunk (default 128)")
     sweep.add_argument(
