@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import tcaacg_jax as tc  # noqa: E402
+from tcaacg_jax.hybrid import programs  # noqa: E402
 from tcaacg_jax.model.params import PARAMETER_FIELDS  # noqa: E402
 
 jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
@@ -63,43 +64,26 @@ def params_dict(p: "tc.Params") -> dict:
     return {**{n: float(getattr(p, n)) for n in PARAMETER_FIELDS}, "mode": p.mode}
 
 
-def _memory_mappings() -> int:
-    with open("/proc/self/maps") as maps:
-        return sum(1 for _ in maps)
-
-
-def _rss_bytes() -> int:
-    with open("/proc/self/statm") as statm:
-        return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-
-
-# Each compiled program of this model holds thousands of memory mappings (XLA:CPU maps its code
-# in many pieces; ~3,000 for one Newton solve), and a process that passes the kernel's
-# vm.max_map_count (65,530 here) aborts: that was the suite's "Fatal Python error: Aborted".
-# Programs are kept while they fit, so that tests in other modules reuse them, and released
-# once a worker holds a third of that limit or 3 GiB.
-_MAX_MAPPINGS = int(Path("/proc/sys/vm/max_map_count").read_text()) // 3 if Path("/proc/sys/vm").is_dir() else 0
-_MAX_RSS = 3 << 30
+# Compiled programs are kept while they fit, so that tests in other modules reuse them, and
+# released where a worker nears its memory-mapping limit (``hybrid/programs.py``: the cause of
+# the suite's earlier "Fatal Python error: Aborted").
 _PEAK = {"mappings": 0, "rss": 0, "releases": 0}
+_MAX_MAPPINGS = programs.mapping_limit()
 
 
 @pytest.fixture(autouse=True)
 def _bound_compiled_programs():
-    """After each test: release every compiled program (``jax.clear_caches``) when the process
-    is near the bounds above."""
+    """After each test: ``release_if_crowded``, and the process's peaks."""
     yield
-    if not _MAX_MAPPINGS:
-        return
-    mappings, rss = _memory_mappings(), _rss_bytes()
-    _PEAK["mappings"], _PEAK["rss"] = max(_PEAK["mappings"], mappings), max(_PEAK["rss"], rss)
-    if mappings > _MAX_MAPPINGS or rss > _MAX_RSS:
-        jax.clear_caches()
-        _PEAK["releases"] += 1
+    if _MAX_MAPPINGS:
+        _PEAK["mappings"] = max(_PEAK["mappings"], programs.memory_mappings())
+        _PEAK["rss"] = max(_PEAK["rss"], programs.rss_bytes())
+        _PEAK["releases"] += programs.release_if_crowded()
 
 
 def _peak_line(worker: str, peak: dict) -> str:
     return (
-        f"[{worker}] peak memory mappings {peak['mappings']} (limit {3 * _MAX_MAPPINGS}), "
+        f"[{worker}] peak memory mappings {peak['mappings']} (limit {_MAX_MAPPINGS}), "
         f"peak RSS {peak['rss'] / 2**30:.2f} GiB, compiled programs released {peak['releases']} times"
     )
 

@@ -6,7 +6,7 @@ import pytest
 from conftest import P2
 
 import tcaacg_jax as tc
-from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, to_dataset
+from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, breakdown, breakdown_line, to_dataset
 
 AXES = {"r0": np.array([0.105, 0.11, 0.115]), "trig": np.array([-0.3, -0.25, -0.2, 0.6])}
 
@@ -19,6 +19,16 @@ def base():
 @pytest.fixture(scope="module")
 def seeds(p2_gait):
     return {(1, 1): np.asarray(p2_gait.q)}
+
+
+def assert_same_atlas(out, reference):
+    """Every variable of two atlas results: integer codes exactly, floats to 1e-8 (NaN where NaN)."""
+    assert set(out) == set(reference)
+    for name, value in reference.items():
+        if np.issubdtype(np.asarray(value).dtype, np.floating):
+            np.testing.assert_allclose(out[name], value, atol=1e-8, rtol=0, err_msg=name)
+        else:
+            np.testing.assert_array_equal(out[name], value, err_msg=name)
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +67,7 @@ def test_many_chunks_and_a_resumed_store_give_the_same_atlas(base, seeds, one_ch
     resumed = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=again)
     assert again.submitted == 1  # only the lost chunk is recomputed
     for out in (many, resumed):
-        np.testing.assert_array_equal(out["status"], one_chunk["status"])
-        np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
+        assert_same_atlas(out, one_chunk)
 
 
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):
@@ -71,7 +80,8 @@ def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path
     import xarray as xr
 
     back = xr.load_dataset(path)
-    np.testing.assert_array_equal(back["status"].values, one_chunk["status"])
+    for name in ds.data_vars:
+        np.testing.assert_array_equal(back[name].values, ds[name].values, err_msg=name)
 
 
 def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
@@ -84,11 +94,10 @@ def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
         distributed.Client(cluster) as client,
     ):
         out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor())
-    np.testing.assert_array_equal(out["status"], one_chunk["status"])
-    np.testing.assert_allclose(out["q"], one_chunk["q"], atol=1e-8)
+    assert_same_atlas(out, one_chunk)
 
 
-def test_paper_numbers_read_the_atlas_by_the_papers_definitions():
+def test_paper_numbers_and_the_breakdown_read_the_atlas_by_the_papers_definitions():
     import xarray as xr
 
     from tcaacg_jax.paper.samples import paper_numbers
@@ -105,6 +114,16 @@ def test_paper_numbers_read_the_atlas_by_the_papers_definitions():
         {"status": (dims, status), "max_abs_eig": (dims, eig), "pushoff_class": (dims, klass), "speed": (dims, speed)},
         coords={"r0": r0, "trig": trig},
     )
+    b = breakdown(ds.assign(period=(dims, np.where(klass == 0, 2, 1))))
+    assert b == {
+        "points": 12,
+        "walk": 11,
+        "stable": 10,
+        "stable_by_period": {1: 8, 2: 2},
+        "failures": {"fall_back": 1},
+    }
+    line = breakdown_line(ds.assign(period=(dims, np.where(klass == 0, 2, 1))))
+    assert line == "11 of 12 points walk, 10 stable (8 period 1, 2 period 2); no gait: fall_back 1"
     numbers = paper_numbers(ds)
     assert numbers["extension_r0"] == 0.08
     assert numbers["max_stable_r0_at_trig_-0.19"] == 0.11

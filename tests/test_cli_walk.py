@@ -2,6 +2,7 @@
 stride data behind the plot (the paper's Fig. 3 insets)."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -41,7 +42,13 @@ def test_walk_json_reports_the_p2_gait(capsys, tmp_path, p2_gait):
     assert plot.stat().st_size > 10_000
 
 
-def test_walk_text_output_and_bad_parameter(capsys):
+def test_walk_text_output_reports_the_p2_gait_and_a_bad_parameter_exits_2(capsys, p2_gait):
+    # The same walk as the JSON test (its compiled programs), printed as text.
+    assert main(["walk", "--k", "100", "--r0", "0.11", "--trig", "-0.25", "--q0", "1.30,0.55,0.75"]) == 0
+    text = capsys.readouterr().out
+    assert "gait: period 1" in text and "(stable)" in text and "pushoff class    = ext" in text
+    printed = re.search(r"fixed point \[theta_s', theta_n, theta_n'\] = \[(.*)\]", text).group(1)
+    np.testing.assert_allclose([float(x) for x in printed.split(",")], np.asarray(p2_gait.q), atol=2e-8)
     assert main(["walk", "--k", "-5"]) == 2
     assert "parameter k" in capsys.readouterr().err
 

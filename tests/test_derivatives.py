@@ -63,10 +63,12 @@ def test_gradient_of_step_time_includes_moving_events(walking_points):
     assert float(jnp.max(jnp.abs(grad))) > 0.01
 
 
-def test_map_has_rank_two(walking_points):
+def test_map_has_rank_exactly_two(walking_points):
+    # The swing leg's velocity is forgotten at impact (one zero singular value), and only that.
     q, p = walking_points[0]
     jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
-    assert np.min(np.abs(np.linalg.eigvals(np.asarray(jac)))) < 1e-8
+    singular = np.linalg.svd(np.asarray(jac), compute_uv=False)
+    assert singular[2] < 1e-8 * singular[0] and singular[1] > 1e-3 * singular[0]
 
 
 def test_derivative_with_respect_to_parameters_matches_finite_differences(walking_points):

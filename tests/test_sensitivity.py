@@ -80,7 +80,11 @@ def finite_differences(solved):
     return np.stack(fds)
 
 
-def assert_matches(derivative, fd, rtol=1e-5):
+# The README's claims: speed and mCoT to 5e-7 relative, the rest to 7e-6; reverse = forward to 1e-13.
+SPEED_MCOT_RTOL, OTHERS_RTOL, REVERSE_RTOL = 5e-7, 7e-6, 1e-13
+
+
+def assert_matches(derivative, fd, rtol=SPEED_MCOT_RTOL):
     """Entry by entry to ``rtol`` relative. Entries that vanish (the post-collision gait does
     not see trig: the derivative is 0 and the differences ~1e-13) to 1e-11 absolute, far below
     every other entry (the smallest, d mcot / dk, is ~3e-4)."""
@@ -104,20 +108,22 @@ def test_forward_mode_speed_and_mcot_match_finite_differences(solved, finite_dif
 def test_forward_mode_eigenvalue_step_time_and_fixed_point_match_finite_differences(solved, finite_differences):
     # lambda_max needs the derivative of D_qG^P along q*(p): second derivatives of the map.
     for (theta, q), fd in zip(solved, finite_differences):
-        assert_matches(forward_jacobian(theta, q)[2:], fd[2:], rtol=1e-4)
+        assert_matches(forward_jacobian(theta, q)[2:], fd[2:], rtol=OTHERS_RTOL)
 
 
-def test_reverse_mode_gradients_of_speed_and_mcot_match_finite_differences(solved, finite_differences):
+def test_reverse_mode_gradients_of_speed_and_mcot_match_forward_mode_and_finite_differences(solved, finite_differences):
     for (theta, q), fd in zip(solved, finite_differences):
+        forward = np.asarray(forward_jacobian(theta, q))
         for row, name in enumerate(("speed", "mcot")):
             grad = jax.grad(lambda th: getattr(metrics(th, q, TIGHT_REVERSE), name))(theta)
             assert_matches(grad, fd[row])
+            np.testing.assert_allclose(grad, forward[row], rtol=REVERSE_RTOL, atol=1e-11)
 
 
 def test_reverse_mode_gradient_of_max_abs_eig_matches_finite_differences(solved, finite_differences):
     theta, q = solved[0]
     grad = jax.grad(lambda th: metrics(th, q, TIGHT_REVERSE).max_abs_eig)(theta)
-    assert_matches(grad, finite_differences[0, 2], rtol=1e-4)
+    assert_matches(grad, finite_differences[0, 2], rtol=OTHERS_RTOL)
 
 
 def test_metrics_jit_and_vmap_over_parameter_points(solved):
@@ -145,9 +151,9 @@ def test_fixed_point_derivative_in_forward_and_reverse_mode(solved, finite_diffe
 
     _, tangent = jax.linearize(q_star, theta)
     for j in range(3):
-        assert_matches(tangent(jnp.zeros(3).at[j].set(1.0)), fd[:, j], rtol=1e-4)
+        assert_matches(tangent(jnp.zeros(3).at[j].set(1.0)), fd[:, j], rtol=OTHERS_RTOL)
     for config in (TIGHT, TIGHT_REVERSE):
-        assert_matches(jax.grad(lambda th: q_star(th, config)[0])(theta), fd[0], rtol=1e-4)
+        assert_matches(jax.grad(lambda th: q_star(th, config)[0])(theta), fd[0], rtol=OTHERS_RTOL)
 
 
 def test_flag_is_false_where_there_is_no_gait():

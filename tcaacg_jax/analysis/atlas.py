@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..hybrid.programs import release_if_crowded
 from ..model.params import PARAMETER_FIELDS as FIELDS
 from ..model.params import Params
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
@@ -85,6 +86,7 @@ def solve_chunk(
     if os.environ.get("TCAACG_CACHE") and jax.config.jax_compilation_cache_dir != os.environ["TCAACG_CACHE"]:
         jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    release_if_crowded()  # a process running many atlases must not run out of memory mappings
     target = Params(mode=mode, pushoff_timing=pushoff_timing, **fields)
     if kind == "search":
         from .gait import find_gait
@@ -390,6 +392,29 @@ def dataset_statics(ds) -> dict:
 def stable_mask(ds) -> np.ndarray:
     """Grid points with a stable gait of any period (status OK, lambda_max < 1)."""
     return (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1)
+
+
+def breakdown(ds) -> dict:
+    """What an atlas dataset holds: ``points``, ``walk`` (status OK), ``stable`` and
+    ``stable_by_period`` (``{period: count}``), and ``failures`` (``{status name: count}``, the
+    points without a gait by their failure code)."""
+    status, stable = ds["status"].values, stable_mask(ds)
+    periods = ds["period"].values[stable]
+    return {
+        "points": int(status.size),
+        "walk": int(np.sum(status == Status.OK)),
+        "stable": int(np.sum(stable)),
+        "stable_by_period": {int(p): int(np.sum(periods == p)) for p in np.unique(periods)},
+        "failures": {STATUS_NAMES[c]: int(np.sum(status == c)) for c in np.unique(status) if c != Status.OK},
+    }
+
+
+def breakdown_line(ds) -> str:
+    """``breakdown`` in one line, as ``tcaacg atlas`` prints it."""
+    b = breakdown(ds)
+    periods = ", ".join(f"{n} period {p}" for p, n in b["stable_by_period"].items()) or "none"
+    failures = ", ".join(f"{name} {n}" for name, n in b["failures"].items()) or "none"
+    return f"{b['walk']} of {b['points']} points walk, {b['stable']} stable ({periods}); no gait: {failures}"
 
 
 def process_pool(workers: int) -> Executor:
