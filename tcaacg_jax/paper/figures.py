@@ -104,13 +104,19 @@ def _load_or(name: str, path: Path, compute, log, note: str):
 
 
 def model_atlases(
-    out, resolution="small", atlases: dict | None = None, workers: int = 1, log=print, names=tuple(MODELS)
+    out,
+    resolution="small",
+    atlases: dict | None = None,
+    workers: int = 1,
+    log=print,
+    names=tuple(MODELS),
+    search: bool = True,
 ) -> tuple[dict, dict]:
     """The atlases of ``MODELS`` named in ``names`` (a timing's only where the resolution gives it a grid),
     each from ``atlases[name]`` (a path) or ``out/atlas_<name>.nc`` when there, else computed and saved
     there, as ``make_figures`` does. Returns ``({name: dataset}, {name: why})``, the second for the
     timings with no gait to start an atlas from (``post``: every E > 0 is ``flight``), searched again on
-    the next call."""
+    the next call. ``search``: as ``sweep``'s (False: continuation only, much faster, may miss isolated gaits)."""
     from ..analysis.atlas import process_pool, sweep
 
     res, resolution = _resolution(resolution)
@@ -131,7 +137,14 @@ def model_atlases(
                     name,
                     given.get(name, out / f"atlas_{name}.nc"),
                     lambda: sweep(
-                        axes, fixed, mode=mode, pushoff_timing=timing, workers=workers, log=log, executor=pool
+                        axes,
+                        fixed,
+                        mode=mode,
+                        pushoff_timing=timing,
+                        workers=workers,
+                        log=log,
+                        executor=pool,
+                        search=search,
                     ),
                     log,
                     f"{resolution} resolution",
