@@ -59,6 +59,16 @@ def garcia_gait(garcia):
     return fp
 
 
+def assert_same_atlas(out: dict, reference: dict) -> None:
+    """Every variable of two ``atlas`` results: integer codes exactly, floats to 1e-8 (NaN where NaN)."""
+    assert set(out) == set(reference)
+    for name, value in reference.items():
+        if np.issubdtype(np.asarray(value).dtype, np.floating):
+            np.testing.assert_allclose(out[name], value, atol=1e-8, rtol=0, err_msg=name)
+        else:
+            np.testing.assert_array_equal(out[name], value, err_msg=name)
+
+
 def params_dict(p: "tc.Params") -> dict:
     """A scalar Params as the plain dict the scipy reference takes."""
     return {**{n: float(getattr(p, n)) for n in PARAMETER_FIELDS}, "mode": p.mode}

@@ -3,7 +3,7 @@ and in many, resumable from its store, and failures carried as codes."""
 
 import numpy as np
 import pytest
-from conftest import P2
+from conftest import P2, assert_same_atlas
 
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, breakdown, breakdown_line, to_dataset
@@ -19,16 +19,6 @@ def base():
 @pytest.fixture(scope="module")
 def seeds(p2_gait):
     return {(1, 1): np.asarray(p2_gait.q)}
-
-
-def assert_same_atlas(out, reference):
-    """Every variable of two atlas results: integer codes exactly, floats to 1e-8 (NaN where NaN)."""
-    assert set(out) == set(reference)
-    for name, value in reference.items():
-        if np.issubdtype(np.asarray(value).dtype, np.floating):
-            np.testing.assert_allclose(out[name], value, atol=1e-8, rtol=0, err_msg=name)
-        else:
-            np.testing.assert_array_equal(out[name], value, err_msg=name)
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,7 @@ LINES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(LINES))
 def test_atlas_has_every_stable_gait_find_gait_finds(name):
     axes, scalars, mode = LINES[name]

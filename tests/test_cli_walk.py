@@ -66,6 +66,7 @@ def test_stride_phases_and_events(p2, p2_gait):
     assert np.all(np.isnan(s.F_p[s.phase == 2]))
 
 
+@pytest.mark.slow
 def test_atlas_and_plot_commands_write_a_dataset_and_a_figure(tmp_path):
     import xarray as xr
 

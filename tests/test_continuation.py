@@ -26,6 +26,7 @@ def cascade(garcia_gait):
     )
 
 
+@pytest.mark.slow
 def test_simplest_walker_first_period_doubling_is_located_to_1e_8(cascade, garcia_gait):
     first = cascade.branches[0]
     assert first.period == 1 and first.end["reason"] == "range_end"
@@ -43,6 +44,7 @@ def test_simplest_walker_first_period_doubling_is_located_to_1e_8(cascade, garci
     assert np.min(np.abs(np.asarray(fp.eigenvalues) + 1)) < 1e-8
 
 
+@pytest.mark.slow
 def test_simplest_walker_cascade_is_followed_by_branch_switching(cascade):
     periods = [b.period for b in cascade.branches]
     assert periods[:3] == [1, 2, 4]
@@ -62,6 +64,7 @@ def test_simplest_walker_cascade_is_followed_by_branch_switching(cascade):
     assert np.max(np.abs(np.asarray(q2) - mid.q)) < 1e-9
 
 
+@pytest.mark.slow
 def test_continuation_backward_gives_the_same_events(cascade):
     first = cascade.branches[0]
     end = first.points[-1]
@@ -81,6 +84,7 @@ def r0_line():
     return continue_branch(p, "r0", 0.09, q0=np.asarray(gait.fixed_point), settings=ContinuationSettings(max_period=2))
 
 
+@pytest.mark.slow
 def test_r0_branch_loses_and_regains_stability_by_period_doublings(r0_line):
     first = r0_line.branches[0]
     doublings = [e.value for e in first.events if e.type == "period_doubling"]
@@ -93,6 +97,7 @@ def test_r0_branch_loses_and_regains_stability_by_period_doublings(r0_line):
             assert not pt.stable, pt.value
 
 
+@pytest.mark.slow
 def test_r0_period_two_branch_equals_the_orbit_a_walk_settles_to(r0_line):
     lo, hi = [e.value for e in r0_line.branches[0].events if e.type == "period_doubling"]
     two = [b for b in r0_line.branches if b.period == 2]
@@ -108,6 +113,7 @@ def test_r0_period_two_branch_equals_the_orbit_a_walk_settles_to(r0_line):
     assert np.min(np.max(np.abs(orbit - np.asarray(walk.q)), axis=1)) < 1e-7
 
 
+@pytest.mark.slow
 def test_cli_continue_prints_one_json_object(capsys, tmp_path):
     plot = tmp_path / "bif.png"
     argv = [
@@ -157,6 +163,7 @@ def test_cli_continue_bad_flags_exit_2_with_one_line(argv, flag, capsys):
     assert "\n" not in err and flag in err
 
 
+@pytest.mark.slow
 def test_fold_turns_the_branch_back_onto_its_unstable_twin():
     """Along r0 at theta_trig -0.3 the period-1 branch from r0 0.11 folds near r0 0.114 and comes
     back to r0 0.11 on the other side: there the stable gait has an unstable twin."""

@@ -49,6 +49,7 @@ def assert_period_doubling(point, tol=1e-7):
     assert np.min(np.abs(eigenvalues + 1)) < tol, (point.values, eigenvalues)
 
 
+@pytest.mark.slow
 def test_r0_line_has_two_period_doublings(doublings):
     np.testing.assert_allclose([e.value for e in doublings], [0.0659, 0.0826], atol=2e-4)
 
@@ -58,6 +59,7 @@ def first_curve(line, doublings):
     return bifurcation_curve(line[0], doublings[0], "r0", (0.05, 0.09), "trig", (-0.25, -0.15))
 
 
+@pytest.mark.slow
 def test_first_curve_spans_the_trig_range_with_an_eigenvalue_minus_one(first_curve):
     c = first_curve
     assert [c.ends[d]["reason"] for d in ("backward", "forward")] == ["range_edge", "range_edge"]
@@ -69,12 +71,14 @@ def test_first_curve_spans_the_trig_range_with_an_eigenvalue_minus_one(first_cur
     json.dumps(c.as_dict())
 
 
+@pytest.mark.slow
 def test_curve_passes_through_its_start_event(first_curve, doublings):
     start, event = first_curve.points[first_curve.start], doublings[0]
     np.testing.assert_allclose(start.values, (event.value, -0.19), atol=1e-8)
     np.testing.assert_allclose(start.q, event.point.q, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_second_curve_bends_and_ends_on_a_class_switch(line, doublings):
     """Below trig ~ -0.26 the second doubling moves to larger r0; near trig -0.375 the spring
     stops extending in single support and the curve ends (the map is only piecewise smooth)."""

@@ -77,6 +77,7 @@ def impulsive_atlas():
     return base, to_dataset(atlas(base, axes, {(2,): np.asarray(fp.q)}, chunk_size=8), base, axes)
 
 
+@pytest.mark.slow
 def test_impulsive_atlas_gaits_balance_energy_and_form_a_front(impulsive_atlas):
     """Each period-1 gait of the impulsive atlas loses E at heel strike (level ground), its
     mCoT is E / (m_b g d), and faster gaits cost more."""
@@ -93,6 +94,7 @@ def test_impulsive_atlas_gaits_balance_energy_and_form_a_front(impulsive_atlas):
     assert len(front) == len(gaits["speed"])  # more energy: faster and costlier, all undominated
 
 
+@pytest.mark.slow
 def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, impulsive_atlas):
     import json
 
@@ -120,6 +122,7 @@ def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, imp
     assert sum("reusing" in line for line in lines) == 4 and not any("computing" in line for line in lines)
 
 
+@pytest.mark.slow
 def test_stiffer_spring_at_fixed_energy_moves_the_gait_towards_the_impulsive_one():
     """E = 1/2 k r0^2 = 0.3 J per step, trig = -0.25 rad, k from 130 to 300 N/m: the gait
     (followed by continuation in k) comes closer to the impulsive pushoff's gait of the same E

@@ -60,6 +60,7 @@ def poor_start():
     return speed_for_cap(POOR_TRIG, POOR_Q)
 
 
+@pytest.mark.slow
 def test_speed_under_a_cost_cap_from_a_poor_start_beats_every_scanned_gait_that_meets_the_cap(poor_start, scan):
     res = poor_start
     assert res.status[0] == OptStatus.CONVERGED
@@ -83,6 +84,7 @@ def test_speed_under_a_cost_cap_from_a_poor_start_beats_every_scanned_gait_that_
     assert res.evaluations[0] < 120
 
 
+@pytest.mark.slow
 def test_start_without_a_gait_ends_as_no_gait_after_one_evaluation():
     # r0 = 0.01: far too little energy per step to walk (Newton from p2's fixed point fails).
     res = optimise(walker(-0.25, r0=0.01), P2_Q, "speed", CAP, ("trig",))
@@ -93,6 +95,7 @@ def test_start_without_a_gait_ends_as_no_gait_after_one_evaluation():
     assert np.all(np.isfinite([out["speed"], out["mcot"], out["max_abs_eig"], *out["fixed_point"]]))
 
 
+@pytest.mark.slow
 def test_cost_cap_no_gait_meets_ends_as_infeasible_at_the_cheapest_gait(scan):
     res = speed_for_cap(POOR_TRIG, POOR_Q, cap=0.001)
     assert res.status[0] == OptStatus.INFEASIBLE
@@ -102,6 +105,7 @@ def test_cost_cap_no_gait_meets_ends_as_infeasible_at_the_cheapest_gait(scan):
     assert res.metrics.mcot[0] <= scan[2].min() + 1e-7
 
 
+@pytest.mark.slow
 def test_optimise_command_prints_the_same_optimum(capsys, poor_start):
     q0 = ",".join(str(x) for x in POOR_Q)
     argv = [

@@ -22,6 +22,7 @@ stopped).
 """
 
 import os
+import sys
 from concurrent.futures import Executor, Future
 from pathlib import Path
 
@@ -419,8 +420,63 @@ def breakdown_line(ds) -> str:
 
 def process_pool(workers: int) -> Executor:
     """A pool of ``workers`` spawned processes for ``atlas`` chunks (spawned: JAX is not
-    fork-safe)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    fork-safe) that survives the death of a worker (``RespawningPool``)."""
+    return RespawningPool(workers)
 
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+class RespawningPool(Executor):
+    """``workers`` spawned worker processes; a task whose worker died (killed, out of memory: the
+    pool is then broken for every task it holds) runs again in a new pool, up to ``retries`` times,
+    so an atlas completes. Only ``submit(...).result()`` is offered, which is what ``atlas`` uses."""
+
+    def __init__(self, workers: int, retries: int = 2):
+        import threading
+
+        self.workers, self.retries = workers, retries
+        self._lock = threading.Lock()
+        self._pool = self._new_pool()
+
+    def _new_pool(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def _run(self, task):
+        with self._lock:
+            pool = self._pool
+        fn, args, kwargs = task
+        return pool, pool.submit(fn, *args, **kwargs)
+
+    def _respawn(self, broken):
+        with self._lock:
+            if self._pool is broken:  # the first task to find it broken replaces it
+                broken.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+
+    def submit(self, fn, /, *args, **kwargs):
+        return _Retried(self, (fn, args, kwargs))
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+class _Retried:
+    """A task of a ``RespawningPool``: ``result()`` runs it again in a new pool when its worker died."""
+
+    def __init__(self, owner: RespawningPool, task):
+        self._owner, self._task = owner, task
+        self._pool, self._future = owner._run(task)
+
+    def result(self, timeout=None):
+        from concurrent.futures.process import BrokenProcessPool
+
+        for attempt in range(self._owner.retries + 1):
+            try:
+                return self._future.result(timeout)
+            except BrokenProcessPool:
+                if attempt == self._owner.retries:
+                    raise
+                print("tcaacg: a worker process died; its chunk runs again in a new pool", file=sys.stderr)
+                self._owner._respawn(self._pool)
+                self._pool, self._future = self._owner._run(self._task)

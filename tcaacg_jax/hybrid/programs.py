@@ -5,10 +5,10 @@ memory mappings for one Newton solve of the map, measured with ``/proc/self/maps
 programs stay alive in JAX's caches. A process that passes the kernel's ``vm.max_map_count``
 (65,530 by default on Linux) aborts with no message: a research script, or a test process,
 running many atlases, basins and optimisations compiles dozens of distinct programs. So the
-long loops (each atlas chunk, each atlas of ``make_figures``) call ``release_if_crowded``,
-which drops every compiled program (``jax.clear_caches``) once the process holds a third of
-that limit or ``max_rss`` bytes; what is needed again is then reloaded from the persistent
-compilation cache (``TCAACG_CACHE``) or recompiled.
+long loops (each atlas chunk) call ``release_if_crowded``, which drops every compiled program
+(``jax.clear_caches``) once the process holds a third of that limit; what is needed again is
+then reloaded from the persistent compilation cache (``TCAACG_CACHE``) or recompiled. Resident
+memory is no such bound: it hardly falls when programs are dropped (the allocator keeps it).
 """
 
 import os
@@ -43,16 +43,14 @@ def mapping_limit() -> int | None:
         return None
 
 
-def release_if_crowded(fraction: float = 1 / 3, max_rss: int = 3 << 30) -> bool:
+def release_if_crowded(fraction: float = 1 / 3) -> bool:
     """Drop every compiled program (``jax.clear_caches``) when this process holds more than
-    ``fraction`` of ``vm.max_map_count`` memory mappings or more than ``max_rss`` bytes; returns
-    whether it did. Costs a read of ``/proc/self/maps`` (milliseconds)."""
+    ``fraction`` of ``vm.max_map_count`` memory mappings; returns whether it did. Costs a read of
+    ``/proc/self/maps`` (milliseconds)."""
     import jax
 
-    mappings, limit, rss = memory_mappings(), mapping_limit(), rss_bytes()
-    crowded = (mappings is not None and limit is not None and mappings > fraction * limit) or (
-        rss is not None and rss > max_rss
-    )
+    mappings, limit = memory_mappings(), mapping_limit()
+    crowded = mappings is not None and limit is not None and mappings > fraction * limit
     if crowded:
         jax.clear_caches()
     return crowded
