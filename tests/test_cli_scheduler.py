@@ -14,6 +14,7 @@ distributed = pytest.importorskip("dask.distributed")
 ATLAS = ["atlas", "--k", "100", "--r0", "0.105:0.11:2", "--trig", "-0.25", "--no-search"]
 
 
+@pytest.mark.slow  # worker processes: 11 minutes on 2 cores shared with other jobs
 def test_atlas_on_a_dask_cluster_equals_the_local_atlas(tmp_path, capsys):
     assert main([*ATLAS, "--workers", "1", "-o", str(tmp_path / "local.nc")]) == 0
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
