@@ -204,7 +204,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         )
         q, period = k100["fixed_point"].values[i, j], int(k100["period"].values[i, j])
         n = res["slice_n"]
-        codes, values = basin_slice(q, period, point_params(k100, (i, j)), coords=(0, 2), n=(n, n))
+        codes, values = basin_slice(q, period, point_params(k100, (i, j)), coords=(0, 2), n=(n, n), progress=True)
         title = f"p* (r0 {star[0]:.3g} m, trig {star[1]:.3g} rad): basin slice, theta_n held at {q[1]:.4f} rad"
         _save(plot_basin_slice(codes, values, (0, 2), title=title), out, "fig5_slice_pstar", written)
 
