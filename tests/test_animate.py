@@ -58,6 +58,16 @@ def test_an_orbit_is_drawn_from_its_own_strides(p2, p2_strides):
     np.testing.assert_array_equal(strides[0].r, p2_strides[0].r)
 
 
+def test_a_fall_ends_the_film_with_its_status(p2):
+    strides = animation.walk_strides(P2_START - np.array([0.5, 0.0, 0.0]), p2, 3)  # too slow: it falls back
+    assert len(strides) == 1 and strides[0].status == tc.Status.FALL_BACK
+    movie = animation.WalkerAnimation(strides, p2, fps=FPS, dpi=DPI)
+    assert movie.frames.t[-1] <= strides[0].t[-1]  # the film ends with the fall
+    movie.draw(len(movie.frames.t) - 1)
+    assert movie.label.get_text().endswith("ends: " + tc.STATUS_NAMES[tc.Status.FALL_BACK])
+    movie.fig.clf()
+
+
 def test_cli_writes_the_animation(tmp_path, capsys, p2_strides):
     path = tmp_path / "walk.gif"
     q0 = ",".join(str(x) for x in P2_START)

@@ -258,8 +258,8 @@ class WalkerAnimation:
         self.flag.set_color(flags[-1][1] if flags else "k")
         self.flag.set_position(self._draw(f.toe[k] - np.array([0.0, 0.03 * l])))
         text = f"{PHASE_NAMES[phase]:3s}  t = {f.t[k]:5.2f} s  step {i + 1}"
-        if s.status != Status.OK and i == len(self.strides) - 1 and k == len(f.t) - 1:
-            text += f"  falls: {STATUS_NAMES[s.status]}"
+        if s.status != Status.OK:  # the stride that fails, and how
+            text += f"  ends: {STATUS_NAMES[s.status]}"
         self.label.set_text(text)
         self.cursor.set_xdata([tau] * 2)
         centre = self._draw(f.hip[k])[0]
