@@ -6,6 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import P2
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_reference import POOL
 
 import tcaacg_jax as tc
@@ -51,6 +53,50 @@ def test_failing_member_leaves_the_others_unchanged(batch):
         assert np.all(np.isfinite(np.asarray(getattr(out_info, name))))
     np.testing.assert_array_equal(np.asarray(out_q[3:]), np.asarray(ref_q[3:]))
     np.testing.assert_array_equal(np.asarray(out_info.status[3:]), np.asarray(ref_info.status[3:]))
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_random_states_and_walkers_give_a_code_and_finite_numbers(seed, batch):
+    """POOL random (state, walker) pairs, one compiled program: a quarter near the p2 gait, a
+    quarter anywhere in a wide box, a quarter with NaN, inf or huge components, and the rest
+    off the Poincare section; walkers over the valid ranges. Every member gets a status code,
+    and every number that comes back is finite (a failed member's placeholders included); a
+    member that walks forward lands on the section."""
+    rng = np.random.default_rng(seed)
+    q0, _ = batch
+    quarter = len(q0) // 4
+    near = np.asarray(q0[:quarter])
+    wide = rng.uniform([-10, -1.5, -30], [10, 1.5, 30], (quarter, 3))
+    special = rng.choice([np.nan, np.inf, -np.inf, 1e6, 0.0], (quarter, 3))
+    off = np.column_stack(
+        [
+            rng.uniform(-3, 3, len(q0) - 3 * quarter),
+            rng.uniform(-1.5, 0.05, len(q0) - 3 * quarter),
+            rng.uniform(-3, 3, len(q0) - 3 * quarter),
+        ]
+    )
+    q = jnp.asarray(np.concatenate([near, wide, special, off]))
+    p = tc.Params(
+        k=rng.uniform(1.0, 1000.0, len(q0)),
+        r0=rng.uniform(0.0, 0.3, len(q0)),
+        trig=rng.uniform(-np.pi / 2, np.pi / 2, len(q0)),
+        slope=rng.uniform(-0.1, 0.1, len(q0)),
+    )
+    q_next, info = tc.map_batch(q, p)
+    status = np.asarray(info.status)
+    assert np.all((status >= 0) & (status < len(tc.STATUS_NAMES)))
+    assert np.all(np.isfinite(np.asarray(q_next)))
+    for name in ("step_length", "step_time", "speed", "impact_loss", "stop_loss", "energy_in", "mcot", "strike_time"):
+        assert np.all(np.isfinite(np.asarray(getattr(info, name)))), name
+    # A step that ends OK but backwards (step length d < 0, seen from strong early pushoffs
+    # uphill; the scipy model agrees) lands off the section, and the next step is invalid_state.
+    walked = (status == tc.Status.OK) & (np.asarray(info.step_length) > 0)
+    theta_n = np.asarray(q_next)[walked, 1]
+    assert np.all((theta_n > 0) & (theta_n < np.pi / 2))
+    rows = slice(2 * quarter, 3 * quarter)  # the NaN, inf or huge ones
+    nonfinite = ~np.all(np.isfinite(np.asarray(q)[rows]), axis=1)
+    assert np.all(status[rows][nonfinite] != tc.Status.OK)
 
 
 def test_no_nan_in_gradients_of_good_members(p2_gait, p2):
