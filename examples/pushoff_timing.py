@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from tcaacg_jax.analysis.pareto import cheapest_at_speed, stable_gaits
-from tcaacg_jax.paper.figures import LABELS, RESOLUTIONS, compare_timings, model_atlases, plot_timings
+from tcaacg_jax.paper.figures import LABELS, RESOLUTIONS, TIMING_LABELS, compare_timings, model_atlases, plot_timings
 
 SPEEDS = (0.6, 0.8, 0.9, 1.0, 1.05, 1.2)
 
@@ -28,10 +28,10 @@ def _versus(s):
         return "-", "-", "-"
     cheaper = f"{100 * s['cheaper_fraction']:.0f} % of {_span(s['speeds'], ' m/s', 2)}"
     if s["cheaper_speeds"]:
-        cheaper += f" (at {_span(s['cheaper_speeds'], ' m/s', 2)})"
+        cheaper += " (at " + ", ".join(_span(r, " m/s", 2) for r in s["cheaper_speeds"]) + ")"
     faster = f"{100 * s['faster_fraction']:.0f} % of {_span(s['costs'], '', 4)}"
     if s["faster_costs"]:
-        faster += f" (at {_span(s['faster_costs'], '', 4)})"
+        faster += " (at " + ", ".join(_span(r, "", 4) for r in s["faster_costs"]) + ")"
     return cheaper, faster, s["claim"]
 
 
@@ -59,7 +59,9 @@ def main(out, resolution, workers, search):
         )
     print()
     shown = ["k100", "k300"] + [n for n in rows if n in gaits and len(gaits[n]["speed"])]
-    print("| least speed [m/s] | " + " | ".join(f"cheapest mCoT, {LABELS[n]}" for n in shown) + " |")
+    print(
+        "| least speed [m/s] | " + " | ".join(f"cheapest mCoT, {TIMING_LABELS.get(n, LABELS[n])}" for n in shown) + " |"
+    )
     print("|---" * (len(shown) + 1) + "|")
     for v in SPEEDS:
         cells = [cheapest_at_speed(gaits[n]["speed"], gaits[n]["mcot"], v)[0] for n in shown]

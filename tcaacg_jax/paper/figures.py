@@ -70,6 +70,7 @@ LABELS = {
     "impulsive_post_pinned": "impulsive, post, front foot pinned",
     "impulsive_simultaneous": "impulsive, simultaneous",
 }
+TIMING_LABELS = {"impulsive": "impulsive, pre"}  # the paper's impulsive curve, beside the other timings
 
 
 def _save(fig, out: Path, name: str, written: list):
@@ -239,13 +240,19 @@ def _span(x) -> list | None:
     return [float(np.min(x)), float(np.max(x))] if np.size(x) else None
 
 
+def _runs(x, mask) -> list:
+    """The runs of ``x`` (sorted) where ``mask`` holds, as ``[[first, last], ...]``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, int), [0]])))
+    return [[float(x[a]), float(x[b - 1])] for a, b in zip(edges[::2], edges[1::2])]
+
+
 def _fraction(x: float) -> float | None:
     return None if np.isnan(x) else float(x)
 
 
 def front_summary(a: dict, b: dict) -> dict:
     """``pareto.compare_fronts(a, b)`` in numbers: the common speed range, the fraction of it where
-    ``a`` is cheaper and the span of those speeds; the same for the costs where ``a`` is faster;
+    ``a`` is cheaper and the runs of those speeds; the same for the costs where ``a`` is faster;
     and the paper's claim for ``a`` against ``b``: ``"yes"`` (cheaper at every common speed and
     faster at every common cost), ``"no"`` (at none of either) or ``"partly"``."""
     from ..analysis.pareto import compare_fronts
@@ -256,10 +263,10 @@ def front_summary(a: dict, b: dict) -> dict:
     return {
         "speeds": _span(versus["speeds"]),
         "cheaper_fraction": _fraction(cheaper),
-        "cheaper_speeds": _span(versus["speeds"][versus["mcot_a"] < versus["mcot_b"]]),
+        "cheaper_speeds": _runs(versus["speeds"], versus["mcot_a"] < versus["mcot_b"]),
         "costs": _span(versus["costs"]),
         "faster_fraction": _fraction(faster),
-        "faster_costs": _span(versus["costs"][versus["speed_a"] > versus["speed_b"]]),
+        "faster_costs": _runs(versus["costs"], versus["speed_a"] > versus["speed_b"]),
         "claim": claim if versus["speeds"].size and versus["costs"].size else "no overlap",
     }
 
@@ -305,7 +312,7 @@ def plot_timings(gaits: dict, timings: dict, points: dict | None = None, path=No
     from ..plots.common import finish
 
     shown = ["k100", "k300"] + [n for n, row in timings.items() if row["stable_gaits"]]
-    fig = plot_fronts({LABELS[n]: gaits[n] for n in shown}, points)
+    fig = plot_fronts({TIMING_LABELS.get(n, LABELS[n]): gaits[n] for n in shown}, points)
     missing = [MODELS[n][2] for n, row in timings.items() if not row["stable_gaits"]]
     title = "stable gaits and their Pareto fronts, impulsive pushoff at each timing"
     if missing:
