@@ -14,12 +14,12 @@ drive the leg into its stop: ``stall``.
 
 In impulsive mode an impulse ``P u_s`` along the trailing leg (``u_s = u(theta_s-)``) adds the
 energy E, at the time ``Params.pushoff_timing`` says (docs/model.md, "Impulsive pushoff timing";
-``c = u_s . u_f = cos 2 alpha``, 2 alpha the angle between the legs):
+``c = u_s . u_f = cos(theta_s- - theta_n-)``, the cosine of the angle between the legs):
 
 - ``pre``: just before the collision (``impulsive_pushoff``), then the collision above;
 - ``post``, ``post_pinned``: the collision first, then the push while the front foot is down,
   the front leg's impulse ``Q u_f`` keeping the hip on its circle, ``Q = -P c``: a pull for
-  2 alpha < 90 deg. ``post`` keeps the model's unilateral contacts, so a pull is ``flight``;
+  legs less than 90 deg apart. ``post`` keeps the model's unilateral contacts, so a pull is ``flight``;
   ``post_pinned`` holds the front foot down (Kuo 2002's idealisation) and allows it;
 - ``simultaneous``: both impulses at once, ``Q = -m_b (v- . u_f) - P c``, which must push
   (``Q >= 0``, else ``flight``); the impact loss is the front leg's negative work.
@@ -94,12 +94,12 @@ def heel_strike(y, p, extending):
     front, flight = -p.m_b * v_f, jnp.asarray(False)
     if timing in ("post", "post_pinned", "simultaneous"):
         c = u_s @ u_f
-        across = u_s - c * u_f  # the part of u_s the front leg does not hold: |across|^2 = sin^2 2 alpha
+        across = u_s - c * u_f  # the part of u_s the front leg does not hold: |across|^2 = 1 - c^2
         if timing == "simultaneous":
             # W_P = P u_s . (v- + v+)/2 with v+ = v- - v_f u_f + (P/m_b) across
             push = pushed_impulse(v @ u_s - 0.5 * c * v_f, across @ across, p.energy, p.m_b)
             front = -p.m_b * v_f - push * c
-            loss = -0.5 * front * v_f  # the front leg's work, -Q u_f . (v- + v+)/2, with v+ . u_f = 0
+            loss = -0.5 * front * v_f  # minus the front leg's work Q u_f . (v- + v+)/2, with v+ . u_f = 0
             flight = front < 0
         else:
             # The collision above, then W_P = P u_s . (v1 + v2)/2 with v2 = v1 + (P/m_b) across
