@@ -165,6 +165,7 @@ def main():
     ap.add_argument("--sizes", default="32,128,512")
     ap.add_argument("--scipy-points", type=int, default=12)
     ap.add_argument("--atlas", default=None, help="reuse this atlas file instead of computing one")
+    ap.add_argument("--core", type=int, default=None, help="pin the JAX and scipy rates to this core (default: lowest)")
     args = ap.parse_args()
 
     import xarray as xr
@@ -200,6 +201,11 @@ def main():
     ok = ds["status"].values == 0
     print(f"atlas: {int(ok.sum())} of {ok.size} points walk; attempts per point {ds['attempts'].values.mean():.2f}")
 
+    # The full atlas above ran on every core; the rates below are per core.
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from pinning import pin_to_one_core
+
+    print(pin_to_one_core(args.core))
     import jax
     import jax.numpy as jnp
 

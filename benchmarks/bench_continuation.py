@@ -25,14 +25,16 @@ def main():
     parser.add_argument("--one-core", action="store_true", help="pin this process to one core")
     args = parser.parse_args()
     if args.one_core:
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from pinning import pin_to_one_core
+
+        print(pin_to_one_core())
     os.environ.setdefault("EQX_ON_ERROR", "nan")
 
     import numpy as np
 
     import tcaacg_jax as tc
-    from tcaacg_jax import continuation
+    from tcaacg_jax.analysis import continuation
     from tcaacg_jax.analysis.atlas import atlas
 
     calls = {"n": 0}

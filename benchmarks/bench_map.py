@@ -24,10 +24,10 @@ _parser.add_argument("--sizes", default="1,100,1000,10000")
 _parser.add_argument("--scipy-points", type=int, default=200)
 _parser.add_argument("--core", type=int, default=0, help="the CPU core to pin the process to")
 ARGS = _parser.parse_args()
-os.sched_setaffinity(0, {ARGS.core})
-os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-).strip()
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from pinning import pin_to_one_core  # noqa: E402
+
+PINNED = pin_to_one_core(ARGS.core)
 
 import diffrax
 import jax
@@ -96,8 +96,7 @@ def main():
     sizes = [int(s) for s in ARGS.sizes.split(",")]
     k = ARGS.scipy_points
     q_all, p_all = points(max(sizes + [k]))
-    cores = sorted(os.sched_getaffinity(0))
-    print(f"one core: process pinned to CPU {cores} of {os.cpu_count()}; XLA_FLAGS='{os.environ['XLA_FLAGS']}'")
+    print(PINNED)
     print(
         f"JAX {jax.__version__} on {jax.devices()[0].platform}; EQX_ON_ERROR={os.environ.get('EQX_ON_ERROR', 'raise')}; "
         f"rtol {RTOL} atol {ATOL}; tc.map_batch: vmap over chunks of 128 (lax.map)"
