@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
-from tcaacg_jax.analysis.gait import fixed_point_jit
+from tcaacg_jax.analysis.gait import fixed_point
 from tcaacg_jax.model.geometry import hip_velocity, u, u_perp
 from tcaacg_jax.model.liftoff import stance_start
 from tcaacg_jax.model.params import PUSHOFF_TIMINGS
@@ -139,7 +139,7 @@ def gaits():
         out[timing] = {}
         for energy in ENERGIES:
             q = jnp.asarray(start) if energy == 0.605 else out[timing][0.605].q
-            fp = fixed_point_jit(q, _impulsive(timing, energy))  # one compile per timing
+            fp = fixed_point(q, _impulsive(timing, energy))  # one compile per timing
             assert bool(fp.converged) and float(fp.max_abs_eig) < 1, (timing, energy)
             out[timing][energy] = fp
     return out

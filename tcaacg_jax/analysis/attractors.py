@@ -84,6 +84,7 @@ def _orbit_attractor(ok, status, period, q, eigenvalues, residual, infos, first)
     )
 
 
+@eqx.filter_jit
 def attractor(
     q0,
     params,
@@ -101,7 +102,7 @@ def attractor(
     Newton's period-1 fixed point from ``q0`` (when it converges, else ``q0``) is therefore
     left along its least stable eigenvector both ways (1e-4): from a saddle one side leads to
     the stable gait, the other usually to a fall. The first of the two walks that settles is
-    returned (a stable one first)."""
+    returned (a stable one first). Jitted: called eagerly, its loops would compile at every call."""
     q0 = jnp.asarray(q0, jnp.float64)
     newton = fixed_point(q0, params, 1, config, tol=tol, max_iter=newton_iter)
     return _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config)

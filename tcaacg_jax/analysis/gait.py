@@ -58,12 +58,14 @@ def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     return q_p, status, states, infos
 
 
+@eqx.filter_jit
 def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
     q_p, status, _, _ = orbit_steps(q, params, period, config)
     return q_p, status
 
 
+@eqx.filter_jit
 def fixed_point(
     q0, params, period: int = 1, config: SolverConfig = DEFAULT_CONFIG, tol: float = 1e-9, max_iter: int = 30
 ) -> FixedPoint:
@@ -72,7 +74,8 @@ def fixed_point(
     Each iteration solves ``(DG^P - I) dq = -(G^P(q) - q)`` and takes the longest of the steps
     ``dq, dq/2, ..., dq/16`` that walks and reduces the residual; it stops when the residual is
     below ``tol``, after ``max_iter`` iterations, or when no step helps. Jit/vmap-able; needs a
-    forward-mode config (the default)."""
+    forward-mode config (the default). Jitted (``period``, ``config``, ``tol``, ``max_iter``
+    static): called eagerly, its ``while_loop`` would be compiled again at every call."""
 
     def residual_and_jacobian(q):
         def f(q):
@@ -168,7 +171,6 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     return states, infos, status
 
 
-fixed_point_jit = eqx.filter_jit(fixed_point)  # the one compiled Newton, shared with sensitivity
 _fixed_points_batch = eqx.filter_jit(
     lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
 )
@@ -250,7 +252,7 @@ def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, sear
     """Refine the period-P orbit through ``q`` by Newton and measure it. An orbit that is one of
     a shorter period (a slowly settling walk near a period doubling can pass the period-2 test
     first) is refined and reported with its own period."""
-    fp = fixed_point_jit(jnp.asarray(q, jnp.float64), params, period, config)
+    fp = fixed_point(jnp.asarray(q, jnp.float64), params, period, config)
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
     qs, infos = simulate(fp.q, params, period, config)

@@ -68,7 +68,7 @@ from ..hybrid.solver import SolverConfig
 from ..model import guards
 from ..model.params import PARAMETER_FIELDS
 from ..model.status import PushoffClass, Status
-from .gait import FixedPoint, fixed_point_jit, return_map
+from .gait import FixedPoint, fixed_point, return_map
 
 
 class Smoothness(enum.IntEnum):
@@ -297,7 +297,7 @@ def gait_fixed_point(
 def _solve(params, q_guess, period, config, tol, max_iter) -> FixedPoint:
     """Newton's ``FixedPoint``, every field a constant to autodiff."""
     q_guess = jax.lax.stop_gradient(jnp.asarray(q_guess, jnp.float64))
-    return jax.lax.stop_gradient(fixed_point_jit(q_guess, jax.lax.stop_gradient(params), period, config, tol, max_iter))
+    return jax.lax.stop_gradient(fixed_point(q_guess, jax.lax.stop_gradient(params), period, config, tol, max_iter))
 
 
 def _check_one_walker(params, q_guess, name):
