@@ -23,7 +23,8 @@ def seeds(p2_gait):
 
 @pytest.fixture(scope="module")
 def one_chunk(base, seeds):
-    return atlas(base, AXES, seeds, chunk_size=16)  # every wave in one chunk
+    # Every wave in one chunk; continuation only (the find_gait search: test_atlas_gaits.py).
+    return atlas(base, AXES, seeds, chunk_size=16, search=False)
 
 
 def test_atlas_continues_from_the_seed_and_carries_failure_codes(one_chunk, p2_gait):
@@ -48,13 +49,22 @@ class CountingExecutor(InProcessExecutor):
 
 def test_many_chunks_and_a_resumed_store_give_the_same_atlas(base, seeds, one_chunk, tmp_path):
     calls, first = [], CountingExecutor()
-    many = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=first, progress=lambda d, t: calls.append(d))
+    many = atlas(
+        base,
+        AXES,
+        seeds,
+        chunk_size=4,
+        store=tmp_path,
+        executor=first,
+        progress=lambda d, t: calls.append(d),
+        search=False,
+    )
     assert calls[-1] == 12 and first.submitted > 3
     files = sorted(tmp_path.glob("*.npz"))
     assert len(files) == first.submitted
     files[-1].unlink()  # as if interrupted before the last chunk was written
     again = CountingExecutor()
-    resumed = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=again)
+    resumed = atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, executor=again, search=False)
     assert again.submitted == 1  # only the lost chunk is recomputed
     for out in (many, resumed):
         assert_same_atlas(out, one_chunk)
@@ -83,7 +93,7 @@ def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
         distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
         distributed.Client(cluster) as client,
     ):
-        out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor())
+        out = atlas(base, AXES, seeds, chunk_size=16, executor=client.get_executor(), search=False)
     assert_same_atlas(out, one_chunk)
 
 

@@ -16,6 +16,7 @@ N = 11
 ARGV = ["basins", *[f"--{k}={v}" for k, v in P2.items()], "--q0=" + ",".join(map(str, P2_START))]
 
 
+@pytest.mark.slow
 def test_json_equals_basin_lengths_at_the_gait(capsys, p2):
     assert main([*ARGV, "--n", str(N), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -26,6 +27,7 @@ def test_json_equals_basin_lengths_at_the_gait(capsys, p2):
     assert all(x > 0 for x in out["lengths"])  # the gait itself (delta = 0) returns along every coordinate
 
 
+@pytest.mark.slow
 def test_text_and_slice_image(capsys, tmp_path):
     image = tmp_path / "slice.png"
     assert main([*ARGV, "--n", "3", "--slice", "0,2", "-o", str(image)]) == 0

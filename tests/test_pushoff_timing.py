@@ -145,6 +145,7 @@ def gaits():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("timing", sorted(STARTS))
 def test_energy_balance_at_a_gait_and_over_a_step(timing, gaits):
     """At the gait the impact loss is E (level ground: what goes in comes out) and the mCoT is
@@ -168,6 +169,7 @@ def test_energy_balance_at_a_gait_and_over_a_step(timing, gaits):
     assert abs(hip(q_next) - hip(q) - float(info.energy_in - info.impact_loss)) <= 1e-9 * hip(q)
 
 
+@pytest.mark.slow
 def test_fronts_order_pre_then_simultaneous_then_post_pinned(gaits):
     """The same energy buys the most speed before the collision, less with it and least after it
     (Kuo's 1 : 2 : 4): at each E the gaits' speeds are in that order, and on the fronts of these

@@ -5,6 +5,7 @@ respect to the state and the parameters (trig, r0, k)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import tcaacg_jax as tc
 
@@ -35,6 +36,7 @@ def assert_close_to(reference, value, rtol):
     np.testing.assert_allclose(value, reference, rtol=0, atol=rtol * np.max(np.abs(reference)))
 
 
+@pytest.mark.slow
 def test_grad_and_vjp_of_the_map_equal_forward_mode_and_differences(p2, p2_gait):
     q = np.asarray(p2_gait.q)
     theta = (q, float(p2.trig), float(p2.r0), float(p2.k))
@@ -64,6 +66,7 @@ def test_grad_and_vjp_of_the_map_equal_forward_mode_and_differences(p2, p2_gait)
     assert_close_to(np.tile(forward[:3, :3].sum(axis=0), (2, 1)), grad_batch, 1e-8)
 
 
+@pytest.mark.slow
 def test_grad_of_a_walk_equals_forward_mode_and_differences(p2, p2_gait):
     q = np.asarray(p2_gait.q) + np.array([0.01, 0.002, -0.05])  # off the fixed point: the walk moves
 
