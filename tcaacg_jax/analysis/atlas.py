@@ -342,7 +342,8 @@ def sweep(
     shape = tuple(len(axes[n]) for n in names)
     cells = sorted(np.ndindex(shape), key=lambda ij: sum((i - (n - 1) / 2) ** 2 for i, n in zip(ij, shape)))
     quarter = max(1, len(cells) // 4)
-    for seed in cells[:3] + cells[quarter::quarter]:
+    # The three cells nearest the centre, then every quarter of the grid, each once.
+    for seed in dict.fromkeys(cells[:3] + cells[quarter::quarter]):
         base = Params(
             mode=mode, pushoff_timing=pushoff_timing, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)}
         )
