@@ -748,19 +748,19 @@ def _continue(args):
     return 0 if result.branches[0].points else 1
 
 
+def _add_gait_search_flags(parser, q0_help):
+    """``--q0`` (its meaning, ``q0_help``, differs by command) and ``--grid`` of the gait search."""
+    parser.add_argument("--q0", type=parse_state, default=None, help=q0_help)
+    parser.add_argument("--grid", type=positive_int, default=7, help="coarse gait search: grid^3 starts (default 7)")
+
+
 def build_parser():
     parser = _Parser(prog="tcaacg", description="The TC-AACG compass-gait walker (JAX).")
     sub = parser.add_subparsers(dest="command", required=True)
     walk = sub.add_parser("walk", help="find the walker's gait and print it")
     _add_param_flags(walk)
-    walk.add_argument(
-        "--q0",
-        type=parse_state,
-        default=None,
-        help="start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)",
-    )
+    _add_gait_search_flags(walk, "start state 'thetadot_s,theta_n,thetadot_n' (default: a typical one)")
     walk.add_argument("--steps", type=positive_int, default=150, help="steps to walk before deciding (default 150)")
-    walk.add_argument("--grid", type=positive_int, default=7, help="coarse search: grid^3 starts (default 7)")
     walk.add_argument("--json", action="store_true", help="print one JSON object")
     walk.add_argument("--plot", default=None, metavar="FILE.png", help="save the stride plot")
     walk.set_defaults(run=_walk)
@@ -769,11 +769,8 @@ def build_parser():
         "animate", help="animate the walker's gait (or a walk from --q0) over some steps, to a GIF or MP4 file"
     )
     _add_param_flags(anim)
-    anim.add_argument(
-        "--q0",
-        type=parse_state,
-        default=None,
-        help="animate the walk from this liftoff state 'thetadot_s,theta_n,thetadot_n' (default: the gait walk finds)",
+    _add_gait_search_flags(
+        anim, "animate the walk from this liftoff state 'thetadot_s,theta_n,thetadot_n' (default: the gait walk finds)"
     )
     anim.add_argument("--steps", type=positive_int, default=4, help="steps to show (default 4)")
     anim.add_argument(
@@ -782,7 +779,6 @@ def build_parser():
     anim.add_argument(
         "--dpi", type=positive_int, default=72, help="pixels per inch of the 8 x 3 inch frame (default 72)"
     )
-    anim.add_argument("--grid", type=positive_int, default=7, help="coarse gait search: grid^3 starts (default 7)")
     anim.add_argument(
         "-o", "--output", default="walk.gif", help="FILE.gif (Pillow) or FILE.mp4 (needs ffmpeg) (default walk.gif)"
     )
@@ -792,13 +788,9 @@ def build_parser():
         "basins", help="the basins of attraction of the walker's gait (paper Fig. 5): three lengths, a 2-D slice"
     )
     _add_param_flags(basins)
-    basins.add_argument(
-        "--q0",
-        type=parse_state,
-        default=None,
-        help="start state 'thetadot_s,theta_n,thetadot_n' of the gait search (default: as in walk)",
+    _add_gait_search_flags(
+        basins, "start state 'thetadot_s,theta_n,thetadot_n' of the gait search (default: as in walk)"
     )
-    basins.add_argument("--grid", type=positive_int, default=7, help="coarse gait search: grid^3 starts (default 7)")
     basins.add_argument(
         "--n", type=positive_int, default=25, help="perturbations per coordinate, odd (default 25; n x n in a slice)"
     )
