@@ -17,7 +17,6 @@ from tcaacg_jax.analysis.atlas import OUTPUTS, to_dataset
 from tcaacg_jax.analysis.basins import (
     NOT_BACK,
     RETURNED,
-    SCALE,
     VARIABLES,
     atlas_basins,
     basin_lengths,
@@ -31,6 +30,9 @@ N = 11
 WIDE = (0.5, 0.025, 8.0)  # theta_s' over +-0.5 rad/s: -0.5 stops the stance leg before the apex
 P50 = dict(k=100.0, r0=0.05, trig=-0.3)
 P50_START = np.array([0.69651426, 0.35625842, 0.57065757])  # its gait in the k = 100 atlas
+# The paper's scaling of the basin lengths of [theta_s', theta_n, theta_n'], copied from its text
+# ("normalized by multiplying them with [5.75, 7.35, 0.195], respectively"), not from the package.
+PAPER_SCALE = np.array([5.75, 7.35, 0.195])
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +63,7 @@ def test_zero_perturbation_returns_and_a_large_slowdown_falls(p2_basin):
     assert np.all(codes[:, [0, -1]] > 0)  # the grid's ends are outside, with their failure codes
     spacing = np.diff(np.asarray(p2_basin.deltas), axis=1)[:, 0]
     np.testing.assert_allclose(p2_basin.lengths, np.sum(codes == RETURNED, axis=1) * spacing)
-    np.testing.assert_allclose(p2_basin.scaled, np.asarray(p2_basin.lengths) * SCALE)
+    np.testing.assert_allclose(p2_basin.scaled, np.asarray(p2_basin.lengths) * PAPER_SCALE, rtol=1e-15)
     assert np.all(np.asarray(p2_basin.steps)[codes == RETURNED] >= 1)
 
 
@@ -111,7 +113,7 @@ def test_atlas_gains_the_basin_variables_nan_without_a_stable_gait(p2_gait, p50_
     ds = to_dataset(result, tc.Params(**P2), axes)
     out = atlas_basins(ds, stride=1, n=N, half_width=WIDE)
     for c, name in enumerate(VARIABLES):
-        assert out[name].dims == ("r0", "trig") and out[name].attrs["scale"] == SCALE[c]
+        assert out[name].dims == ("r0", "trig") and out[name].attrs["scale"] == PAPER_SCALE[c]
         assert np.isnan(out[name].values[0, 1]) and np.isnan(out[name].values[1, 0])  # fall, unstable
         assert out[name].values[1, 1] == pytest.approx(float(p2_basin.scaled[c]))
         assert out[name].values[0, 0] > 0
