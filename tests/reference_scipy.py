@@ -306,7 +306,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     s = float(v @ uf)
     if not _finite(v, s):
         return fail("nonfinite", **common)
-    if s >= 0.0:
+    if s >= 0.0 or s * s <= 1e-18 * float(v @ v):  # not approaching, or grazing (legs together)
         return fail("stall", **common)
     v_p = v - s * uf
     impact_loss = 0.5 * m_b * s * s

@@ -6,7 +6,9 @@ impact is perfectly inelastic and the massless rigid front leg takes the whole i
 
     v+ = v- - (v- . u_f) u_f,        impact loss = 1/2 m_b (v- . u_f)^2,
 
-which needs ``v- . u_f < 0`` (else ``stall``). The rear spring takes no impulse: ``r+ = r-``,
+which needs ``v- . u_f < 0`` (else ``stall``); a ``v- . u_f`` within ``GRAZING`` |v-| of zero
+counts as not approaching (a strike with the legs together, where rounding alone sets the sign:
+docs/model.md, "Heel strike: the collision map"). The rear spring takes no impulse: ``r+ = r-``,
 ``r'+ = v+ . u(theta_s-)``. A spring not yet extending is released now (post-collision
 pushoff); from ``r- = r'- = 0`` this gives the paper's eq. (3),
 ``r'+ = (l/2) theta_s'- sin(2 alpha)``, ``alpha = theta_s- - theta_n-``; ``r'+ < 0`` would
@@ -32,6 +34,9 @@ import jax.numpy as jnp
 
 from .geometry import hip_velocity, step_length, u, u_perp
 
+# |v- . u_f| / |v-| below which the hip is not approaching the front toe: with the legs together
+# v- is perpendicular to u_f, and the event location leaves them ~1e-12 rad apart.
+GRAZING = 1e-9
 
 class Collision(NamedTuple):
     """What the collision map gives: the double-support start and the impact's accounts."""
@@ -109,7 +114,8 @@ def heel_strike(y, p, extending):
         v_plus = v_plus + (push / p.m_b) * across
     dr_plus = v_plus @ u_s
     released_now = (p.r0_eff > 0) & jnp.logical_not(extending)
-    stall = (v_f >= 0) | (released_now & (dr_plus < 0))
+    grazing = v_f**2 <= GRAZING**2 * (v @ v)  # squared: no square root to differentiate at v = 0
+    stall = (v_f >= 0) | grazing | (released_now & (dr_plus < 0))
     z = jnp.stack([theta_n, v_plus @ u_perp(theta_n) / p.l])
     return Collision(
         z=z, d=step_length(y, p.l), dr=dr_plus, loss=loss, stall=stall, flight=flight, push=push, front=front
