@@ -1,10 +1,15 @@
-"""Bounding a long-running process (``hybrid/programs.py``): the mapping count is read, and
-compiled programs are released past the bound, not before."""
+"""Compiled programs (``hybrid/programs.py``): the mapping count is read, and compiled programs
+are released past the bound, not before; a ``saved`` program is loaded by a new process without
+tracing, equals the function it saves, is keyed by every static input and shape, runs as itself
+under transformations, and is exported again when its file is damaged."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
+import tcaacg_jax as tc
 from tcaacg_jax.hybrid import programs
 
 
@@ -17,3 +22,84 @@ def test_release_if_crowded_releases_compiled_programs_past_the_bound_only():
     assert f._cache_size() == 1
     assert programs.release_if_crowded(fraction=0.0)
     assert f._cache_size() == 0
+
+
+class Pair(eqx.Module):
+    total: jax.Array
+    parts: tuple
+
+
+TRACES = []
+
+
+@programs.saved
+@eqx.filter_jit
+def _stepped(q, params, n: int, scale: float = 2.0):
+    """A small jitted function of a state, a Params and statics, counting its traces."""
+    TRACES.append(n)
+
+    def body(x, _):
+        return x * params.k / (1.0 + params.k) + scale, None
+
+    x, _ = jax.lax.scan(body, q, length=n)
+    return Pair(total=jnp.sum(x), parts=(x, jnp.asarray(n)))
+
+
+def _plain(q, params, n, scale=2.0):
+    x = q
+    for _ in range(n):
+        x = x * params.k / (1.0 + params.k) + scale
+    return np.asarray(x)
+
+
+def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, monkeypatch):
+    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
+    monkeypatch.setattr(programs, "_SAVED", {})
+    p = tc.Params(k=3.0)
+    q = jnp.array([1.0, 2.0, 3.0])
+    TRACES.clear()
+    out = _stepped(q, p, 4)
+    assert TRACES and len(list(tmp_path.glob("*.program"))) == 1
+    np.testing.assert_allclose(out.parts[0], _plain(q, p, 4), rtol=1e-15)
+    assert isinstance(out, Pair) and int(out.parts[1]) == 4
+    # As a new process does: nothing in memory (no trace cached either), the file on disk.
+    programs._SAVED.clear()
+    jax.clear_caches()
+    TRACES.clear()
+    again = _stepped(q + 1, p, 4)
+    assert TRACES == []
+    np.testing.assert_allclose(again.parts[0], _plain(q + 1, p, 4), rtol=1e-15)
+    # Other statics (a count, a keyword, a mode) and other shapes are other programs.
+    _stepped(q, p, 5)
+    _stepped(q, p, 4, scale=1.0)
+    _stepped(q[:2], p, 4)
+    _stepped(q, tc.Params(k=3.0, mode="passive"), 4)
+    assert len(list(tmp_path.glob("*.program"))) == 5
+    # Inside jit, vmap or a derivative the function runs as itself.
+    TRACES.clear()
+    grad = jax.grad(lambda k: _stepped(q, tc.Params(k=k), 4).total)(3.0)
+    assert TRACES and np.isfinite(grad)
+    batched = jax.vmap(lambda x: _stepped(x, p, 4).total)(jnp.stack([q, q + 1]))
+    np.testing.assert_allclose(batched, [_plain(q, p, 4).sum(), _plain(q + 1, p, 4).sum()], rtol=1e-15)
+
+
+def test_a_damaged_program_file_is_exported_again(tmp_path, monkeypatch):
+    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
+    monkeypatch.setattr(programs, "_SAVED", {})
+    p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
+    _stepped(q, p, 3)
+    (path,) = tmp_path.glob("*.program")
+    path.write_bytes(path.read_bytes()[:50])
+    programs._SAVED.clear()
+    jax.clear_caches()
+    TRACES.clear()
+    np.testing.assert_allclose(_stepped(q, p, 3).parts[0], _plain(q, p, 3), rtol=1e-15)
+    assert TRACES and path.stat().st_size > 50
+
+
+def test_without_a_persistent_cache_nothing_is_saved(tmp_path, monkeypatch):
+    monkeypatch.setattr(programs, "_folder", lambda: None)
+    monkeypatch.setattr(programs, "_SAVED", {})
+    TRACES.clear()
+    _stepped(jnp.array([1.0, 2.0]), tc.Params(k=3.0), 2)
+    assert TRACES and programs._SAVED == {}

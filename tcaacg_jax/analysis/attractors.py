@@ -22,6 +22,7 @@ from equinox.internal import unvmap_any
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
 from .gait import PERIODS, fixed_point, walk_tail
@@ -84,6 +85,7 @@ def _orbit_attractor(ok, status, period, q, eigenvalues, residual, infos, first)
     )
 
 
+@saved
 @eqx.filter_jit
 def attractor(
     q0,
@@ -190,6 +192,7 @@ def _rows(index):
     return lambda x: x[index]
 
 
+@saved
 @eqx.filter_jit
 def _newton_batch(qs, params, config, tol, newton_iter):
     def one(q, p):
@@ -199,6 +202,7 @@ def _newton_batch(qs, params, config, tol, newton_iter):
     return jax.vmap(one)(qs, params)
 
 
+@saved
 @eqx.filter_jit
 def _leave_batch(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config):
     return jax.vmap(lambda n, q, p: _leave(n, q, p, n_iter, detect_tol, tol, newton_steps, config))(newton, qs, params)
@@ -258,6 +262,7 @@ def attractors_batch(
     return jax.tree_util.tree_map(jnp.asarray, result)
 
 
+@saved
 @eqx.filter_jit
 def _track_batch(qs, p_src, p_tgt, period, config):
     from .continuation import track

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import Params
 from ..model.status import Status
@@ -119,6 +120,7 @@ def _measure(codes, steps, deltas) -> Basin:
     return Basin(lengths=lengths, scaled=lengths * SCALE, deltas=deltas, codes=codes, steps=steps)
 
 
+@saved
 @eqx.filter_jit
 def _basin_point(q_star, period, params, deltas, n_steps, tol, config):
     q_star = jnp.asarray(q_star, jnp.float64)
@@ -168,11 +170,13 @@ def _in_blocks(fn, args, block: int, progress=None, desc: str = ""):
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
 
 
+@saved
 @eqx.filter_jit
 def _orbits_block(q_stars, periods, params, config):
     return jax.vmap(lambda q, P, p: _orbit(q, P, p, config))(q_stars, periods, params)
 
 
+@saved
 @eqx.filter_jit
 def _walks_block(starts, orbits, params, n_steps, tol, config):
     return jax.vmap(lambda q, o, p: _return_walk(q, o, p, n_steps, tol, config))(starts, orbits, params)

@@ -61,6 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import PARAMETER_FIELDS
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
@@ -146,7 +147,7 @@ def correct(
     )
 
 
-_correct_jit = eqx.filter_jit(correct)
+_correct_jit = saved(eqx.filter_jit(correct))
 
 
 def track(

@@ -10,6 +10,7 @@ gaits": basins are small).
 """
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -17,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..hybrid.trajectory import simulate
 from ..model.guards import time_scale
@@ -58,6 +60,7 @@ def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     return q_p, status, states, infos
 
 
+@saved
 @eqx.filter_jit
 def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
@@ -65,6 +68,7 @@ def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     return q_p, status
 
 
+@saved
 @eqx.filter_jit
 def fixed_point(
     q0, params, period: int = 1, config: SolverConfig = DEFAULT_CONFIG, tol: float = 1e-9, max_iter: int = 30
@@ -84,39 +88,35 @@ def fixed_point(
 
         jac, (res, status) = jax.jacfwd(f, has_aux=True)(q)
         norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
-        return res, jac, status, norm
+        return _Trial(res, jac, status, norm, q)
 
-    def line_search(q, dq, old_norm):
-        # Try dq, dq/2, ..., dq/16 until the residual drops; every trial carries its own
-        # residual and Jacobian, so the map is traced once for the whole solver.
-        def trial(s):
-            scale, _ = s
-            return scale / 2, residual_and_jacobian(q + scale * dq) + (q + scale * dq,)
+    def newton_step(best):
+        dq = jnp.linalg.solve(best.jac, -best.res)
+        return jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq))
 
-        def worse(s):
-            scale, out = s
-            return (out[3] >= old_norm) & (scale >= 1 / 16)
-
-        _, out = jax.lax.while_loop(worse, trial, (jnp.asarray(1.0), _blank(q)))
-        return out
-
+    # One loop, one evaluation of G^P and its Jacobian per pass, so the map is traced once:
+    # a pass tries best.q + scale dq; a trial that lowers the residual ends the Newton step
+    # (the next step starts at scale 1), one that does not halves the scale, down to 1/16,
+    # after which the iteration is stuck. The first pass evaluates q0 itself.
     def cond(c):
-        it, stuck, (res, jac, status, norm, q) = c
-        return (norm > tol) & (it < max_iter) & ~stuck
+        it, started, stuck, best, _, _ = c
+        return ~started | ((best.norm > tol) & (it < max_iter) & ~stuck)
 
     def body(c):
-        it, _, (res, jac, status, norm, q) = c
-        dq = jnp.linalg.solve(jac, -res)
-        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq))
-        new = line_search(q, dq, norm)
-        better = new[3] < norm
-        current = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), new, (res, jac, status, norm, q))
-        return it + 1, ~better, current
+        it, started, stuck, best, dq, scale = c
+        trial = residual_and_jacobian(best.q + scale * dq)
+        better = ~started | (trial.norm < best.norm)
+        give_up = ~better & (scale <= 1 / 16)
+        best = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), trial, best)
+        dq = jnp.where(better, newton_step(best), dq)
+        scale = jnp.where(better, 1.0, scale / 2)
+        it = it + jnp.where(started & (better | give_up), 1, 0)
+        return it, jnp.asarray(True), give_up, best, dq, scale
 
     q0 = jnp.asarray(q0, jnp.float64)
-    # The first "line search" from q0 with dq = 0 accepts q0 itself against an infinite norm.
-    start = line_search(q0, jnp.zeros(3), jnp.inf)
-    iterations, _, (res, jac, status, norm, q) = jax.lax.while_loop(cond, body, (0, False, start))
+    blank = _Trial(jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q0)
+    start = (0, jnp.asarray(False), jnp.asarray(False), blank, jnp.zeros(3), jnp.asarray(1.0))
+    iterations, _, _, (res, jac, status, norm, q), _, _ = jax.lax.while_loop(cond, body, start)
     eigenvalues = jnp.linalg.eigvals(jac + jnp.eye(3))
     return FixedPoint(
         q=q,
@@ -129,9 +129,15 @@ def fixed_point(
     )
 
 
-def _blank(q):
-    """Placeholder (residual, Jacobian, status, norm, q) of the right shapes for a carry."""
-    return (jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q)
+class _Trial(NamedTuple):
+    """One evaluation of Newton's function at ``q``: ``G^P(q) - q``, its Jacobian, the orbit's
+    status and the residual's max norm (inf where a step fails)."""
+
+    res: jax.Array
+    jac: jax.Array
+    status: jax.Array
+    norm: jax.Array
+    q: jax.Array
 
 
 def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = None):
@@ -171,12 +177,16 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     return states, infos, status
 
 
-_fixed_points_batch = eqx.filter_jit(
-    lambda qs, params, period, config: jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
-)
-_walks_batch = eqx.filter_jit(
-    lambda qs, params, n, config, tol: jax.vmap(lambda q: walk_tail(q, params, n, config, 2 * PERIODS[-1] + 1, tol))(qs)
-)
+@saved
+@eqx.filter_jit
+def _fixed_points_batch(qs, params, period, config):
+    return jax.vmap(lambda q: fixed_point(q, params, period, config))(qs)
+
+
+@saved
+@eqx.filter_jit
+def _walks_batch(qs, params, n, config, tol):
+    return jax.vmap(lambda q: walk_tail(q, params, n, config, 2 * PERIODS[-1] + 1, tol))(qs)
 
 
 def settled_period(qs: np.ndarray, tol: float) -> int:

@@ -64,6 +64,7 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model import guards
 from ..model.params import PARAMETER_FIELDS
@@ -186,11 +187,13 @@ def _jet(q, params, period: int, config: SolverConfig):
     return jax.jacfwd(g, has_aux=True)(q)
 
 
+@saved
 @eqx.filter_jit
 def _primal(q, params, period, config):
     return _jet(q, params, period, config)
 
 
+@saved
 @eqx.filter_jit
 def _first_order(q, params, names, period, config):
     """``(D_qG^P, D_pG^P)`` at (q, params): a (3, 3) matrix and one (3,) column per field in
@@ -202,6 +205,7 @@ def _first_order(q, params, names, period, config):
     return jax.jacfwd(g, argnums=(0, 1))(q, tuple(getattr(params, n) for n in names))
 
 
+@saved
 @eqx.filter_jit
 def _second_order(q, params, names, period, config):
     """Derivatives with respect to (q, the fields ``names``) of ``(G^P, D_qG^P, quantities)``

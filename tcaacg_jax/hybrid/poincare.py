@@ -37,6 +37,7 @@ from ..model.liftoff import liftoff_state, min_swing_angle, stance_start
 from ..model.params import Params
 from ..model.status import PushoffClass, Status
 from .blocks import padded
+from .programs import saved
 from .solver import SolverConfig
 from .stance import Segment, single_support
 
@@ -95,8 +96,12 @@ def _double_support_guard(t, z, args):
     )
 
 
+@eqx.filter_jit
 def step(q, p: Params, config: SolverConfig):
-    """One step with its record: ``(q_next, StepInfo, StepRecord)``. Pure and traceable."""
+    """One step with its record: ``(q_next, StepInfo, StepRecord)``. Pure and traceable.
+
+    Jitted, so that each of the many places that compose it (Newton, walks, Jacobians,
+    ``eval_shape``) reuses one trace of it, and its transformations (vmap, jvp) are cached."""
     t_max = config.max_step_time * guards.time_scale(p)
     y0, valid = stance_start(q, p)
     stance, segments = single_support(y0, p, config, t_max, done=~valid)
@@ -235,6 +240,7 @@ def step_forward(fn, config: SolverConfig):
     return wrapped
 
 
+@saved
 @eqx.filter_jit
 def _map_public(q, p, config):
     """The map as the public functions differentiate it (``step_forward``)."""
@@ -284,6 +290,7 @@ def poincare_map(q, params: Params, config: SolverConfig = DEFAULT_CONFIG):
     return _map_public(jnp.asarray(q, jnp.float64), params, config)
 
 
+@saved
 @eqx.filter_jit
 def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: int = 128):
     """The map over a batch: ``qs`` of shape ``(n, 3)``, ``params`` of shape ``(n,)``.

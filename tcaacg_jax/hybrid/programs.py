@@ -52,5 +52,208 @@ def release_if_crowded(fraction: float = 1 / 3) -> bool:
     mappings, limit = memory_mappings(), mapping_limit()
     crowded = mappings is not None and limit is not None and mappings > fraction * limit
     if crowded:
+        _SAVED.clear()
         jax.clear_caches()
     return crowded
+
+
+# ----- programs kept on disk, so that a new process does not trace them again ----------------
+# JAX's persistent compilation cache keeps compiled code, but finds it by the lowered program, so
+# every process still traces and lowers each program first: 8 s for one Newton solve of the map,
+# 17-60 s for an attractor, most of a short command's time. ``saved`` keeps the lowered program
+# itself (``jax.export``, StableHLO) beside that cache, so a later process loads it in
+# milliseconds and the compilation cache gives its code.
+
+_SAVED: dict = {}  # key -> (jitted call of the exported program, output description); None: not exportable
+_SOURCE_HASH: list = []
+_STATIC_TYPES = (bool, int, float, str, type(None))
+
+
+def _source_hash() -> str:
+    """A hash of the package's source: a program saved by other code is never used."""
+    if not _SOURCE_HASH:
+        import hashlib
+
+        digest = hashlib.sha256()
+        for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
+            digest.update(path.read_bytes())
+        _SOURCE_HASH.append(digest.hexdigest())
+    return _SOURCE_HASH[0]
+
+
+def _folder() -> Path | None:
+    """Where saved programs live: ``exported/`` in JAX's persistent compilation cache, if one is
+    configured and ``TCAACG_SAVED_PROGRAMS`` is not ``0``."""
+    import jax
+
+    cache = jax.config.jax_compilation_cache_dir
+    if not cache or os.environ.get("TCAACG_SAVED_PROGRAMS", "1") == "0":
+        return None
+    return Path(cache) / "exported"
+
+
+def _describe(out, leaves: list):
+    """A picklable description of the pytree ``out`` (its arrays appended to ``leaves``), or
+    TypeError for a node it cannot rebuild."""
+    import dataclasses
+
+    import equinox as eqx
+    import jax
+
+    if isinstance(out, (jax.Array, jax.core.Tracer)):
+        leaves.append(out)
+        return None
+    if isinstance(out, eqx.Module):
+        fields = [(f.name, _describe(getattr(out, f.name), leaves)) for f in dataclasses.fields(out)]
+        return ("object", type(out).__module__, type(out).__qualname__, fields)
+    if isinstance(out, tuple) and hasattr(out, "_fields"):
+        fields = [(name, _describe(value, leaves)) for name, value in zip(out._fields, out)]
+        return ("object", type(out).__module__, type(out).__qualname__, fields)
+    if isinstance(out, (tuple, list)):
+        return (type(out).__name__, [_describe(x, leaves) for x in out])
+    if isinstance(out, _STATIC_TYPES):
+        return ("constant", out)
+    raise TypeError(f"cannot save a program returning {type(out).__name__}")
+
+
+def _rebuild(description, leaves):
+    """The pytree of ``description`` with the arrays of the iterator ``leaves``."""
+    import importlib
+
+    if description is None:
+        return next(leaves)
+    kind = description[0]
+    if kind == "constant":
+        return description[1]
+    if kind in ("tuple", "list"):
+        items = [_rebuild(d, leaves) for d in description[1]]
+        return tuple(items) if kind == "tuple" else items
+    _, module, qualname, fields = description
+    cls = importlib.import_module(module)
+    for name in qualname.split("."):
+        cls = getattr(cls, name)
+    values = {name: _rebuild(d, leaves) for name, d in fields}
+    if issubclass(cls, tuple):
+        return cls(**values)
+    obj = object.__new__(cls)
+    for name, value in values.items():
+        object.__setattr__(obj, name, value)
+    return obj
+
+
+def _key(fn, leaves, static) -> str | None:
+    """The name of ``fn``'s saved program for these inputs, or None if a static input has no
+    stable text (a function, say)."""
+    import hashlib
+
+    import jax
+
+    constants = jax.tree_util.tree_leaves(static)
+    if not all(isinstance(c, _STATIC_TYPES) for c in constants):
+        return None
+    text = repr(
+        (
+            fn.__module__,
+            fn.__qualname__,
+            str(jax.tree_util.tree_structure(static)),
+            constants,
+            [(tuple(x.shape), str(x.dtype)) for x in leaves],
+            jax.__version__,
+            jax.default_backend(),
+            bool(jax.config.jax_enable_x64),
+            _source_hash(),
+        )
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _export(fn, dynamic_tree, static, leaves, path: Path):
+    """Export ``fn`` for inputs like ``leaves`` and save it to ``path`` (atomically);
+    returns (call, description)."""
+    import pickle
+    import tempfile
+
+    import equinox as eqx
+    import jax
+
+    described = {}
+
+    def flat(*leaves):
+        args, kwargs = eqx.combine(jax.tree_util.tree_unflatten(dynamic_tree, leaves), static)
+        out_leaves = []
+        described["out"] = _describe(fn(*args, **kwargs), out_leaves)
+        return out_leaves
+
+    avals = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
+    exported = jax.export.export(jax.jit(flat))(*avals)
+    blob = pickle.dumps((exported.serialize(), described["out"]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return jax.jit(exported.call), described["out"]
+
+
+def _load(path: Path):
+    import pickle
+
+    import jax
+
+    blob, description = pickle.loads(path.read_bytes())
+    return jax.jit(jax.export.deserialize(bytearray(blob)).call), description
+
+
+def saved(fn):
+    """``fn`` (a jitted function) whose lowered program is kept on disk, per distinct static
+    inputs and input shapes, next to JAX's persistent compilation cache (``jax.export``).
+
+    Only where that cache is configured (the command line and the test suite configure it) and
+    only for concrete calls: called inside ``jit``, ``vmap`` or a derivative, ``fn`` runs as
+    itself. A program that cannot be exported (one with host callbacks, as Equinox's runtime
+    checks are unless ``EQX_ON_ERROR=nan``) or saved also runs as itself. The key covers the
+    function, every static input, the input shapes and dtypes, the versions of JAX and of this
+    package's source (a hash of its files), the backend and the precision."""
+    import functools
+    import inspect
+
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        import equinox as eqx
+        import jax
+        import jax.numpy as jnp
+
+        folder = _folder()
+        if folder is None:
+            return fn(*args, **kwargs)
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        dynamic, static = eqx.partition((bound.args, bound.kwargs), eqx.is_array)
+        leaves, dynamic_tree = jax.tree_util.tree_flatten(dynamic)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            return fn(*args, **kwargs)
+        leaves = [jnp.asarray(x) for x in leaves]
+        key = _key(fn, leaves, static)
+        if key is None:
+            return fn(*args, **kwargs)
+        if key not in _SAVED:
+            path = folder / f"{fn.__qualname__.replace('.', '_')}-{key}.program"
+            try:
+                _SAVED[key] = _load(path)
+            except Exception:  # absent, damaged or from another jaxlib: export it (again)
+                try:
+                    _SAVED[key] = _export(fn, dynamic_tree, static, leaves, path)
+                except Exception:
+                    _SAVED[key] = None
+        if _SAVED[key] is None:
+            return fn(*args, **kwargs)
+        call, description = _SAVED[key]
+        return _rebuild(description, iter(call(*leaves)))
+
+    return wrapper

@@ -13,9 +13,11 @@ from ..model.single_support import single_support_field
 from ..model.spring import impeding_force, propulsive_force
 from ..model.status import Status
 from .poincare import DEFAULT_CONFIG, check_state, map_step, step, step_forward
+from .programs import saved
 from .solver import SolverConfig
 
 
+@saved
 @eqx.filter_jit
 def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
     """Walk ``n_steps`` steps from the liftoff state ``q0``.
@@ -34,6 +36,7 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
     return jnp.concatenate([jnp.asarray(q0, jnp.float64)[None], qs]), infos
 
 
+@saved
 @eqx.filter_jit
 def _record(q, params, config):
     return step(q, params, config)

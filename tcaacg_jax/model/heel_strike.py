@@ -38,6 +38,7 @@ from .geometry import hip_velocity, step_length, u, u_perp
 # v- is perpendicular to u_f, and the event location leaves them ~1e-12 rad apart.
 GRAZING = 1e-9
 
+
 class Collision(NamedTuple):
     """What the collision map gives: the double-support start and the impact's accounts."""
 
