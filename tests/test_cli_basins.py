@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from conftest import P2, P2_START
 
-from tcaacg_jax.analysis.basins import COORDS, DEFAULT_HALF_WIDTH, SCALE, basin_lengths
+from tcaacg_jax.analysis.basins import COORDS, DEFAULT_HALF_WIDTH, basin_lengths
 from tcaacg_jax.cli import main
 
 N = 11
+PAPER_SCALE = np.array([5.75, 7.35, 0.195])  # the paper's scale factors of the three basin lengths
 ARGV = ["basins", *[f"--{k}={v}" for k, v in P2.items()], "--q0=" + ",".join(map(str, P2_START))]
 
 
@@ -23,7 +24,7 @@ def test_json_equals_basin_lengths_at_the_gait(capsys, p2):
     assert out["period"] == 1 and out["coords"] == list(COORDS) and out["n"] == N
     basin = basin_lengths(np.array(out["fixed_point"]), 1, p2, DEFAULT_HALF_WIDTH, N)
     np.testing.assert_allclose(out["lengths"], np.asarray(basin.lengths), rtol=1e-12)
-    np.testing.assert_allclose(out["scaled"], np.asarray(basin.lengths) * SCALE, rtol=1e-12)
+    np.testing.assert_allclose(out["scaled"], np.asarray(basin.lengths) * PAPER_SCALE, rtol=1e-12)
     assert all(x > 0 for x in out["lengths"])  # the gait itself (delta = 0) returns along every coordinate
 
 

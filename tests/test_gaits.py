@@ -1,5 +1,6 @@
 """Fixed points of G^P and the attractor search: Newton's convergence, period-2 orbits, and the
-simplest walking model's period doubling (Garcia et al. 1998)."""
+simplest walking model's period doubling (Garcia et al. 1998). The attractor searches compile
+programs of their own for minutes each: slow tier."""
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +36,7 @@ def test_newton_converges_quadratically(p2, p2_gait):
     assert after[0] / after[1] > 50  # quadratic (100), not linear (10)
 
 
+@pytest.mark.slow  # each compiles an attractor search of its own: minutes
 def test_attractor_recovers_the_p2_gait(p2, p2_gait):
     a = tc.attractor(jnp.array([1.30, 0.55, 0.75]), p2)
     assert int(a.status) == tc.Status.OK and int(a.period) == 1
@@ -45,6 +47,7 @@ def test_attractor_recovers_the_p2_gait(p2, p2_gait):
     assert int(a.pushoff_class) == tc.PushoffClass.EXT
 
 
+@pytest.mark.slow  # each compiles an attractor search of its own: minutes
 def test_period_two_orbit_is_a_fixed_point_of_G2_not_G(garcia_branch):
     p = garcia_at(0.016)
     a = tc.attractor(garcia_branch[0.016].q + jnp.array([1e-4, 0.0, 0.0]), p, n_iter=300)
@@ -82,6 +85,7 @@ def test_jacobian_of_G2_matches_finite_differences(garcia_branch):
     np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
 
 
+@pytest.mark.slow  # each compiles an attractor search of its own: minutes
 def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     slopes = np.array([0.009, 0.016, 0.019, 0.009])
     qs = jnp.stack(
