@@ -99,3 +99,18 @@ def test_impulsive_pushoff_gait_balances_energy():
     _, info = tc.poincare_map(fp.q, p)
     assert abs(float(info.impact_loss) - 0.605) / 0.605 <= 1e-8
     assert int(info.pushoff_class) == tc.PushoffClass.NONE
+
+
+@pytest.mark.parametrize("gap", [1e-13, -1e-13, 0.0])
+def test_a_strike_with_the_legs_together_is_a_stall_whatever_the_rounding(gap):
+    """With rigid legs v- = l theta_s' u'(theta_s), so v- . u_f = l theta_s' sin(theta_n - theta_s):
+    zero when the legs are together, where rounding alone would set its sign. Within 1e-9 |v-|
+    it is a stall on both sides, and in the scipy model too; a real gap of 1e-3 rad strikes."""
+    from tcaacg_jax.model.heel_strike import heel_strike
+
+    p = tc.Params(mode="passive", b=0.7, slope=0.01)
+    theta, rate = 0.21, 0.7
+    together = jnp.array([theta, rate, 0.0, 0.0, theta + gap, -1.8])
+    assert bool(heel_strike(together, p, jnp.asarray(False)).stall)
+    apart = together.at[4].set(theta - 1e-3)  # v- . u_f = -1e-3 l theta_s' < 0: the foot approaches
+    assert not bool(heel_strike(apart, p, jnp.asarray(False)).stall)
