@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.sensitivity import Smoothness, gait_fixed_point, gait_metrics
@@ -211,3 +213,30 @@ def test_flag_thresholds_are_tested_in_order(solved):
     degenerate = metrics(theta, q, eig_tol=10.0)
     assert int(degenerate.reason) == Smoothness.EIG_DEGENERATE
     assert bool(degenerate.smooth) and not bool(degenerate.eig_smooth)
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    trig=st.floats(-0.6, 0.3),
+    r0=st.floats(0.0, 0.159),
+    k=st.floats(20.0, 500.0),
+    shift=st.floats(-0.3, 0.3),
+)
+def test_random_walkers_give_finite_metrics_and_gradients_and_a_flag(trig, r0, k, shift):
+    """Walkers anywhere in the valid ranges, Newton from a start near p2's gait: most have no gait
+    there. Every number that comes back is finite (placeholders where it fails), the reverse-mode
+    gradient too, and a walker flagged smooth has a converged, walking orbit."""
+    theta = jnp.array([trig, r0, k])
+    theta_n = max(0.55, float(np.arccos(1.0 / (1.0 + r0))) + 0.01)  # on the Poincare section
+    guess = jnp.array([1.3 + shift, theta_n, 0.75])
+    m = metrics(theta, guess)
+    assert 0 <= int(m.status) < len(tc.STATUS_NAMES) and int(m.reason) in set(Smoothness)
+    for name in ("q", "speed", "mcot", "step_length", "step_time", "residual"):
+        value = np.asarray(getattr(m, name))
+        assert np.all(np.isfinite(value)) or (name == "residual" and int(m.reason) == Smoothness.FAILED), name
+    grad = jax.grad(lambda th: metrics(th, guess).speed)(theta)
+    assert np.all(np.isfinite(np.asarray(grad)))
+    if bool(m.smooth):
+        assert bool(m.converged) and int(m.status) == tc.Status.OK
+    else:
+        assert int(m.reason) != Smoothness.SMOOTH

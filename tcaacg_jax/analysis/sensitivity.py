@@ -249,10 +249,20 @@ def _implicit_q_jvp(period, config, primals, tangents):
     if not names:
         return q, jnp.zeros_like(q)
     dg_dq, dg_dp = _first_order(q, params, names, period, config)
+    dg_dq, dg_dp = _where_finite(jnp.asarray(True), dg_dq, dg_dp)
     # (I - D_qG^P) dq* = D_pG^P dp: the matrix and the columns come from primals only, so the
     # rule is linear in dp and JAX transposes it for reverse mode.
     dq = jnp.linalg.solve(jnp.eye(3) - dg_dq, _contract(dg_dp, dparams, names))
     return q, dq
+
+
+def _where_finite(ok, jac, *columns):
+    """``(jac, *columns)`` where ``ok`` and they are all finite, else zeros: at a failing orbit
+    (``gait_metrics`` flags it ``FAILED``) the derivative is zero rather than NaN, in forward and
+    reverse mode alike (a NaN matrix would make even a zero cotangent NaN)."""
+    leaves = jax.tree_util.tree_leaves((jac, columns))
+    ok = ok & jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    return jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.zeros_like(x)), (jac, *columns))
 
 
 def gait_fixed_point(
@@ -334,9 +344,13 @@ def _gait_jvp(period, config, primals, tangents):
     if not names:
         return out, (jnp.zeros_like(q), jnp.zeros_like(jac), jnp.zeros_like(quantities)) + no_tangent
     (_, dg_dp), (djac_dq, djac_dp), (dquant_dq, dquant_dp) = _second_order(q, params, names, period, config)
+    walks = jnp.all(infos.status == Status.OK)
+    jac_used, dg_dp, djac_dq, djac_dp, dquant_dq, dquant_dp = _where_finite(
+        walks, jac, dg_dp, djac_dq, djac_dp, dquant_dq, dquant_dp
+    )
     # Linear in dp, with every matrix from primals (so reverse mode is its transpose):
     #   dq* = (I - D_qG^P)^{-1} D_pG^P dp,   d(.) = d(.)/dq dq* + d(.)/dp dp.
-    dq = jnp.linalg.solve(jnp.eye(3) - jac, _contract(dg_dp, dparams, names))
+    dq = jnp.linalg.solve(jnp.eye(3) - jac_used, _contract(dg_dp, dparams, names))
     djac = djac_dq @ dq + _contract(djac_dp, dparams, names)
     dquant = dquant_dq @ dq + _contract(dquant_dp, dparams, names)
     return out, (dq, djac, dquant) + no_tangent
@@ -473,7 +487,9 @@ def gait_metrics(
             eigenvalues = eig(D_qG^P(q*(p), p)),  max_abs_eig = max |eigenvalues|,
 
         the means over the orbit's P steps, all differentiable in forward and reverse mode,
-        and the flag (``smooth``, ``eig_smooth``, ``reason``) with its diagnostics.
+        and the flag (``smooth``, ``eig_smooth``, ``reason``) with its diagnostics. Where a
+        step of the orbit fails (``reason`` FAILED) the values are finite placeholders and
+        every derivative is zero, never NaN.
 
     Differentiate the fields you want and keep the flags as aux, e.g.::
 
