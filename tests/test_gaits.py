@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import GARCIA, GARCIA_START
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tcaacg_jax as tc
 
@@ -95,3 +97,30 @@ def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     assert [int(s) for s in a.status] == [tc.Status.OK, tc.Status.OK, tc.Status.APERIODIC, tc.Status.FALL_BACK]
     assert [int(x) for x in a.period] == [1, 2, 0, 0]
     assert np.all(np.isfinite(np.asarray(a.q)))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    trig=st.floats(-0.6, 0.3),
+    r0=st.floats(0.0, 0.159),
+    k=st.floats(20.0, 500.0),
+    slope=st.floats(-0.05, 0.05),
+    rate=st.floats(0.0, 3.0),
+    above=st.floats(0.0, 0.5),
+    swing=st.floats(-4.0, 4.0),
+)
+def test_newton_from_random_states_and_walkers_is_finite_or_flagged(trig, r0, k, slope, rate, above, swing):
+    """Newton (period 1, the default settings: the compiled program of p2's gait) from states
+    anywhere on the section, for walkers over the valid ranges: a status code, a finite state,
+    a residual that is finite or inf (a failing step), and ``converged`` only for a walking orbit
+    within tol, whose eigenvalues are then finite."""
+    p = tc.Params(k=k, r0=r0, trig=trig, slope=slope)
+    q0 = jnp.array([rate, float(np.arccos(1.0 / (1.0 + r0))) + above, swing])
+    fp = tc.fixed_point(q0, p)
+    assert 0 <= int(fp.status) < len(tc.STATUS_NAMES)
+    assert np.all(np.isfinite(np.asarray(fp.q))) and 0 <= int(fp.iterations) <= 30
+    residual = float(fp.residual)
+    assert np.isfinite(residual) or (residual == np.inf and int(fp.status) != tc.Status.OK)
+    if bool(fp.converged):
+        assert int(fp.status) == tc.Status.OK and residual <= 1e-9
+        assert np.all(np.isfinite(np.asarray(fp.eigenvalues)))
