@@ -11,6 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import P2
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.atlas import OUTPUTS, to_dataset
@@ -123,3 +125,21 @@ def test_atlas_gains_the_basin_variables_nan_without_a_stable_gait(p2_gait, p50_
     assert strided["basin_dtheta_s"].values[0, 0] == out["basin_dtheta_s"].values[0, 0]
     plot_basins(out, points={"p2": (0.11, -0.25), "p50": (0, 0)}, path=tmp_path / "fig5.png")
     assert (tmp_path / "fig5.png").stat().st_size > 0
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    widths=st.tuples(st.floats(1e-4, 3.0), st.floats(1e-5, 0.3), st.floats(1e-3, 30.0)),
+    shift=st.tuples(st.floats(-0.05, 0.05), st.floats(-0.01, 0.01), st.floats(-0.5, 0.5)),
+)
+def test_basins_of_random_widths_and_centres_are_finite_lengths_with_codes(p2, p2_gait, widths, shift):
+    """The module's single-point program (n = N) over random half widths (up to ones where most
+    starts fail or leave the section) and centres off the gait: every outcome is RETURNED,
+    NOT_BACK or a Status code, every length is finite and between 0 and the grid's span plus one
+    spacing, and it is the spacing times the number of starts that returned."""
+    basin = basin_lengths(p2_gait.q + jnp.asarray(shift), 1, p2, widths, N)
+    codes, lengths = np.asarray(basin.codes), np.asarray(basin.lengths)
+    assert np.all((codes == RETURNED) | (codes == NOT_BACK) | ((codes > 0) & (codes < len(tc.STATUS_NAMES))))
+    spacing = 2 * np.asarray(widths) / (N - 1)
+    assert np.all(np.isfinite(lengths)) and np.all(lengths >= 0) and np.all(lengths <= 2 * np.asarray(widths) + spacing)
+    np.testing.assert_allclose(lengths, spacing * np.sum(codes == RETURNED, axis=1), rtol=1e-12)
