@@ -4,6 +4,8 @@ and in many, resumable from its store, and failures carried as codes."""
 import numpy as np
 import pytest
 from conftest import P2, assert_same_atlas
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, breakdown, breakdown_line, to_dataset
@@ -129,3 +131,26 @@ def test_paper_numbers_and_the_breakdown_read_the_atlas_by_the_papers_definition
     assert numbers["max_stable_r0_at_trig_-0.19"] == 0.11
     assert numbers["max_stable_r0_by_trig"] == {-0.45: 0.11, -0.35: 0.14, -0.19: 0.11}
     assert numbers["speed_range_p_ssp"] == (1.0, 1.3)  # r0 > 0.1 and -0.4 < trig < -0.1, stable
+
+
+@settings(max_examples=3, deadline=None)
+@given(
+    r0=st.tuples(st.floats(0.0, 0.159), st.floats(0.0, 0.159)),
+    trig=st.tuples(st.floats(-0.6, 0.3), st.floats(-0.6, 0.3)),
+)
+def test_atlas_of_random_grids_gives_every_point_a_code_and_finite_values(base, seeds, one_chunk, r0, trig):
+    """2 x 2 grids anywhere in the valid ranges, seeded with p2's gait (mostly not a gait there),
+    run through the module's compiled programs: every point is computed and has a status code;
+    a point with a gait has a period of 1, 2, 4 or 8 and is stable; every variable is finite
+    except ``max_abs_eig`` and ``residual``, which may be inf where there is no gait."""
+    axes = {"r0": np.sort(np.array(r0)), "trig": np.sort(np.array(trig))}
+    out = atlas(base, axes, {(0, 0): seeds[(1, 1)]}, chunk_size=16, search=False)
+    status = out["status"]
+    assert np.all((status >= 0) & (status < len(tc.STATUS_NAMES)))
+    ok = status == tc.Status.OK
+    assert np.all(np.isin(out["period"][ok], [1, 2, 4, 8])) and np.all(out["max_abs_eig"][ok] < 1)
+    for name, value in out.items():
+        if name in ("max_abs_eig", "residual"):
+            assert np.all(np.isfinite(value[ok])), name
+        elif np.issubdtype(np.asarray(value).dtype, np.floating):
+            assert np.all(np.isfinite(value)), name

@@ -251,6 +251,12 @@ def atlas(
             # waves then go on from what it solved (regions cut off by a band without gaits).
             for ij in untried:
                 starts[ij] = tuple(solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))])
+        elif untried:
+            # No gait anywhere yet, so nothing to continue from: every point no wave reached
+            # walks from the state of the nearest seed, and so gets a code of its own.
+            for ij in untried:
+                seeds[ij] = seeds[min(seeds, key=lambda s: sum((a - b) ** 2 for a, b in zip(s, ij)))]
+                starts[ij] = None
         elif search:
             # The last resort, what ``tcaacg walk`` does, at every point still without a gait.
             starts = {tuple(ij): None for ij in np.argwhere((result["status"] != Status.OK) & ~searched)}
