@@ -4,8 +4,8 @@ with the saved programs (``hybrid.programs.saved``, the default) and without the
 
     python benchmarks/bench_walk.py [--repeats 2]
 
-Commands: p2 started at its own fixed point (``--q0``) and p2 from the default start (the
-start search). Each configuration gets a fresh cache folder: the first run is cold (trace,
+Commands: p2 started at its own fixed point (``--q0``) and p2 from the default start (which
+settles at p2, so the coarse search of ``grid^3`` starts does not run). Each configuration gets a fresh cache folder: the first run is cold (trace,
 lower, compile), the next ones warm. What limits the warm figure with saved programs: importing
 JAX and the package (~2 s, measured with ``python -X importtime``) and loading each compiled
 program from the compilation cache (~0.2-0.7 s each: the walk, Newton, the orbit's steps).
@@ -23,7 +23,7 @@ TCAACG = str(Path(sys.executable).with_name("tcaacg"))
 P2 = ["--k", "100", "--r0", "0.11", "--trig", "-0.25"]
 COMMANDS = {
     "walk at a known gait (--q0)": ["walk", *P2, "--q0", "1.30770182,0.55011335,0.75107535"],
-    "walk with the start search": ["walk", *P2],
+    "walk from the default start": ["walk", *P2],
 }
 
 
