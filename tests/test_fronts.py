@@ -117,6 +117,18 @@ def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, imp
     assert json.loads((tmp_path / "numbers.json").read_text()) == json.loads(json.dumps(numbers))
     assert numbers["stable_gaits"]["k100"] >= 6 and numbers["stable_gaits"]["impulsive"] >= 4
     assert "p2" in numbers["points"]
+    # The README's Fig. 6 table, by brute force over each model's stable gaits.
+    import xarray as xr
+
+    table = numbers["cheapest_mcot_at_speed"]
+    assert list(table) == ["0.6", "0.8", "0.9", "1", "1.05"]
+    for name, saved in (("k100", "atlas_k100.nc"), ("k300", "atlas_k300.nc"), ("impulsive", "saved_impulsive.nc")):
+        with xr.open_dataset(tmp_path / saved) as ds:
+            g = stable_gaits(ds)
+        for v, row in table.items():
+            fast = [m for speed, m in zip(g["speed"], g["mcot"]) if speed >= float(v)]
+            assert row[name] == (min(fast) if fast else None), (name, v)
+    assert set(numbers["k300_vs_k100"]) >= {"cheaper_fraction", "faster_fraction", "claim"}
     lines.clear()
     make_figures(tmp_path, tiny, {"impulsive": tmp_path / "saved_impulsive.nc"}, log=lines.append)
     assert sum("reusing" in line for line in lines) == 4 and not any("computing" in line for line in lines)

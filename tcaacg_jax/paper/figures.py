@@ -60,6 +60,7 @@ MODELS = {  # atlas name: (mode, fixed fields, pushoff timing)
     "impulsive_post_pinned": ("impulsive", {}, "post_pinned"),
     "impulsive_simultaneous": ("impulsive", {}, "simultaneous"),
 }
+FIG6_SPEEDS = (0.6, 0.8, 0.9, 1.0, 1.05)  # [m/s]: the rows of the README's Fig. 6 table
 PAPER_MODELS = ("k100", "k300", "impulsive")  # the three of the paper's Fig. 6, each atlas always made
 IMPULSIVE = tuple(name for name, (mode, _, _) in MODELS.items() if mode == "impulsive")
 LABELS = {
@@ -171,7 +172,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     Returns ``numbers.json``'s content."""
     from ..analysis.atlas import point_params
     from ..analysis.basins import basin_slice
-    from ..analysis.pareto import compare_fronts, stable_gaits
+    from ..analysis.pareto import cheapest_at_speed, compare_fronts, stable_gaits
     from ..plots.atlas import plot_atlas, plot_fronts, plot_metric
     from ..plots.basins import plot_basin_slice, plot_basins
     from .samples import fig3_samples, p_star, paper_numbers, paper_points
@@ -228,6 +229,14 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
             "cheaper_fraction": versus["cheaper_fraction"],
             "costs": [float(versus["costs"].min()), float(versus["costs"].max())] if versus["costs"].size else None,
             "faster_fraction": versus["faster_fraction"],
+        },
+        "k300_vs_k100": front_summary(gaits["k300"], gaits["k100"]),
+        # The README's Fig. 6 table: the least mCoT of the stable gaits at least this fast, per model.
+        "cheapest_mcot_at_speed": {
+            f"{v:g}": {
+                n: _fraction(float(cheapest_at_speed(gaits[n]["speed"], gaits[n]["mcot"], v)[0])) for n in PAPER_MODELS
+            }
+            for v in FIG6_SPEEDS
         },
         "fronts_by_timing": timings,
     }
