@@ -16,6 +16,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 import tcaacg_jax as tc  # noqa: E402
 from tcaacg_jax.hybrid import programs  # noqa: E402
@@ -29,6 +30,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 # The paper's sample point p2 (docs/model.md, "The paper's sample points") and a start inside its small basin.
 P2 = dict(k=100.0, r0=0.11, trig=-0.25)
 P2_START = np.array([1.30, 0.55, 0.75])
+# Walkers anywhere in the valid ranges the property tests draw from (trig [rad], r0 [m], k [N/m]).
+WALKERS = dict(trig=st.floats(-0.6, 0.3), r0=st.floats(0.0, 0.159), k=st.floats(20.0, 500.0))
 # Garcia et al. (1998) simplest walking model, in units of l and sqrt(l/g).
 GARCIA = dict(mode="passive", b=1.0, l=1.0, g=1.0, slope=0.009)
 GARCIA_START = np.array([0.2, 0.2, 0.18])

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import GARCIA, GARCIA_START
+from conftest import GARCIA, GARCIA_START, WALKERS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -101,9 +101,7 @@ def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
 
 @settings(max_examples=25, deadline=None)
 @given(
-    trig=st.floats(-0.6, 0.3),
-    r0=st.floats(0.0, 0.159),
-    k=st.floats(20.0, 500.0),
+    **WALKERS,
     slope=st.floats(-0.05, 0.05),
     rate=st.floats(0.0, 3.0),
     above=st.floats(0.0, 0.5),

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import WALKERS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -217,9 +218,7 @@ def test_flag_thresholds_are_tested_in_order(solved):
 
 @settings(max_examples=6, deadline=None)
 @given(
-    trig=st.floats(-0.6, 0.3),
-    r0=st.floats(0.0, 0.159),
-    k=st.floats(20.0, 500.0),
+    **WALKERS,
     shift=st.floats(-0.3, 0.3),
 )
 def test_random_walkers_give_finite_metrics_and_gradients_and_a_flag(trig, r0, k, shift):

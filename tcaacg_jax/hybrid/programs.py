@@ -11,6 +11,8 @@ then reloaded from the persistent compilation cache (``TCAACG_CACHE``) or recomp
 memory is no such bound: it hardly falls when programs are dropped (the allocator keeps it).
 """
 
+import functools
+import hashlib
 import os
 from pathlib import Path
 
@@ -65,20 +67,16 @@ def release_if_crowded(fraction: float = 1 / 3) -> bool:
 # milliseconds and the compilation cache gives its code.
 
 _SAVED: dict = {}  # key -> (jitted call of the exported program, output description); None: not exportable
-_SOURCE_HASH: list = []
 _STATIC_TYPES = (bool, int, float, str, type(None))
 
 
+@functools.cache
 def _source_hash() -> str:
     """A hash of the package's source: a program saved by other code is never used."""
-    if not _SOURCE_HASH:
-        import hashlib
-
-        digest = hashlib.sha256()
-        for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
-            digest.update(path.read_bytes())
-        _SOURCE_HASH.append(digest.hexdigest())
-    return _SOURCE_HASH[0]
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def _folder() -> Path | None:
@@ -144,8 +142,6 @@ def _rebuild(description, leaves):
 def _key(fn, leaves, static) -> str | None:
     """The name of ``fn``'s saved program for these inputs, or None if a static input has no
     stable text (a function, say)."""
-    import hashlib
-
     import jax
 
     constants = jax.tree_util.tree_leaves(static)
@@ -218,7 +214,6 @@ def saved(fn):
     checks are unless ``EQX_ON_ERROR=nan``) or saved also runs as itself. The key covers the
     function, every static input, the input shapes and dtypes, the versions of JAX and of this
     package's source (a hash of its files), the backend and the precision."""
-    import functools
     import inspect
 
     signature = inspect.signature(fn)

@@ -172,7 +172,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     Returns ``numbers.json``'s content."""
     from ..analysis.atlas import point_params
     from ..analysis.basins import basin_slice
-    from ..analysis.pareto import cheapest_at_speed, compare_fronts, stable_gaits
+    from ..analysis.pareto import cheapest_at_speed, stable_gaits
     from ..plots.atlas import plot_atlas, plot_fronts, plot_metric
     from ..plots.basins import plot_basin_slice, plot_basins
     from .samples import fig3_samples, p_star, paper_numbers, paper_points
@@ -216,7 +216,6 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     timings = compare_timings(ds, no_gait)
     if len(timings) > 1:
         _save(plot_timings(gaits, timings, pstar), out, "fig6_timings", written)
-    versus = compare_fronts(gaits["k300"], gaits["impulsive"])
     numbers = {
         "resolution": resolution,
         "grids": {name: {k: list(v) for k, v in res[name].items()} for name in MODELS if name in res},
@@ -224,12 +223,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         "points": {name: dict(zip(("r0", "trig", "speed", "mcot"), p)) for name, p in points.items()},
         "p_star": None if star is None else dict(zip(("r0", "trig", "speed", "mcot", "basin_sum"), star)),
         "stable_gaits": {name: int(len(g["speed"])) for name, g in gaits.items()},
-        "k300_vs_impulsive": {
-            "speeds": [float(versus["speeds"].min()), float(versus["speeds"].max())] if versus["speeds"].size else None,
-            "cheaper_fraction": versus["cheaper_fraction"],
-            "costs": [float(versus["costs"].min()), float(versus["costs"].max())] if versus["costs"].size else None,
-            "faster_fraction": versus["faster_fraction"],
-        },
+        "k300_vs_impulsive": front_summary(gaits["k300"], gaits["impulsive"]),
         "k300_vs_k100": front_summary(gaits["k300"], gaits["k100"]),
         # The README's Fig. 6 table: the least mCoT of the stable gaits at least this fast, per model.
         "cheapest_mcot_at_speed": {
