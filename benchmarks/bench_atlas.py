@@ -15,6 +15,7 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 from reference_scipy import reference_step  # noqa: E402
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
@@ -132,6 +134,30 @@ def _settle(start, p):
 
 
 # ---------------------------------------------------------------- measurements
+COMPILE_GRID = {"r0": (0.105, 0.11, 0.115), "theta_trig": (-0.26, -0.25, -0.24)}  # 3 x 3 around p2
+
+
+def program_compile_times(tc) -> list[tuple[str, float]]:
+    """(program, seconds) for every XLA compilation of a 3 x 3 atlas around p2 (seed search,
+    continuation, walks), in this process with no persistent cache, so each program of the
+    atlas is compiled here once; largest first. Only XLA's backend compilation is counted:
+    tracing and lowering come on top (``first call`` lines)."""
+    import jax
+
+    times = []
+
+    def listen(event, seconds, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            times.append((str(kwargs.get("fun_name", "?")), seconds))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        tc.sweep(COMPILE_GRID, {"k": 100.0}, progress=False)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    return sorted(times, key=lambda t: -t[1])
+
+
 def sample(ds, n, seed=0):
     """(starts (n, 3), params dict of (n,) arrays, grid indices): random grid points, each
     started from a solved neighbour's fixed point."""
@@ -165,44 +191,38 @@ def main():
     ap.add_argument("--sizes", default="32,128,512")
     ap.add_argument("--scipy-points", type=int, default=12)
     ap.add_argument("--atlas", default=None, help="reuse this atlas file instead of computing one")
+    ap.add_argument("--store", default=None, help="pass --store DIR to the atlas command (chunks streamed to DIR)")
     ap.add_argument("--core", type=int, default=None, help="pin the JAX and scipy rates to this core (default: lowest)")
     args = ap.parse_args()
 
     import xarray as xr
+    from memory import TreeMemory
 
     print(f"machine: {os.cpu_count()} cores")
     if args.atlas is None:
         out = ROOT / "benchmarks" / "bench_atlas_k100.nc"
-        cmd = [
-            sys.executable,
-            "-m",
-            "tcaacg_jax.cli",
-            "atlas",
-            "--k",
-            "100",
-            f"--r0={args.r0}",
-            f"--trig={args.trig}",
-            "--workers",
-            str(args.workers),
-            "-o",
-            str(out),
-        ]
-        env = dict(os.environ, TCAACG_CACHE=str(ROOT / "benchmarks" / ".jax_cache_unused"))  # cold: compile included
+        cmd = [sys.executable, "-m", "tcaacg_jax.cli", "atlas", "--k", "100", f"--r0={args.r0}", f"--trig={args.trig}"]
+        cmd += ["--workers", str(args.workers), "-o", str(out)] + (["--store", args.store] if args.store else [])
+        # A compilation cache of its own, empty: compilation is part of the figure.
+        env = dict(os.environ, TCAACG_CACHE=tempfile.mkdtemp(prefix="bench_atlas_cache_"))
         t = time.perf_counter()
-        subprocess.run(cmd, check=True, env=env)
+        process = subprocess.Popen(cmd, env=env)
+        with TreeMemory(process.pid) as memory:
+            if process.wait():
+                sys.exit(f"bench_atlas: the atlas command failed (exit {process.returncode})")
         wall = time.perf_counter() - t
         ds = xr.load_dataset(out)
         print(
             f"atlas {args.r0} x {args.trig}: {ds['status'].size} points in {wall:.0f} s wall on {args.workers} "
             f"workers, compile included ({ds['status'].size / wall:.1f} points/s)"
         )
+        print(f"atlas memory: {memory.line()}")
     else:
         ds = xr.load_dataset(args.atlas)
     ok = ds["status"].values == 0
     print(f"atlas: {int(ok.sum())} of {ok.size} points walk; attempts per point {ds['attempts'].values.mean():.2f}")
 
     # The full atlas above ran on every core; the rates below are per core.
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     from pinning import pin_to_one_core
 
     print(pin_to_one_core(args.core))
@@ -210,6 +230,16 @@ def main():
     import jax.numpy as jnp
 
     import tcaacg_jax as tc
+
+    t = time.perf_counter()
+    compiled = program_compile_times(tc)
+    print(
+        f"compile, a 3 x 3 atlas around p2 from an empty cache: {len(compiled)} programs, "
+        f"{sum(c for _, c in compiled):.0f} s of XLA compilation in {time.perf_counter() - t:.0f} s wall (one core)"
+    )
+    for name, seconds in compiled:
+        if seconds >= 1:
+            print(f"  compile {seconds:6.1f} s  {name}")
 
     sizes = [int(s) for s in args.sizes.split(",")]
     starts, fields, _ = sample(ds, max(sizes + [args.scipy_points]))

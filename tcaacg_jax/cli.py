@@ -491,7 +491,7 @@ DEFAULT_ATLAS = {"r0": "0.09:0.13:5", "trig": "-0.35:-0.15:5"}
 def _atlas(args):
     import numpy as np
 
-    from .analysis.atlas import breakdown_line, sweep
+    from .analysis.atlas import breakdown, breakdown_line, sweep
 
     check_output_path("--output", args.output)
     if args.store is not None:
@@ -528,7 +528,7 @@ def _atlas(args):
         client.close()
     kept = "" if args.store is None else f"; the chunks are kept in --store {args.store}: a rerun resumes from them"
     save_output("--output", args.output, ds.to_netcdf, note=kept)
-    print(f"{breakdown_line(ds)}; written to {args.output}")
+    print(f"{breakdown_line(breakdown(ds))}; written to {args.output}")
     return 0
 
 

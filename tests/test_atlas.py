@@ -1,6 +1,8 @@
 """The atlas sweep: continuation from a seed over a small grid around p2, the same in one chunk
 and in many, resumable from its store, and failures carried as codes."""
 
+import json
+
 import numpy as np
 import pytest
 from conftest import P2, assert_same_atlas
@@ -124,8 +126,9 @@ def test_paper_numbers_and_the_breakdown_read_the_atlas_by_the_papers_definition
         "stable_by_period": {1: 8, 2: 2},
         "failures": {"fall_back": 1},
     }
-    line = breakdown_line(ds.assign(period=(dims, np.where(klass == 0, 2, 1))))
-    assert line == "11 of 12 points walk, 10 stable (8 period 1, 2 period 2); no gait: fall_back 1"
+    line = "11 of 12 points walk, 10 stable (8 period 1, 2 period 2); no gait: fall_back 1"
+    assert breakdown_line(b) == line
+    assert breakdown_line(json.loads(json.dumps(b))) == line  # as numbers.json holds it
     numbers = paper_numbers(ds)
     assert numbers["extension_r0"] == 0.08
     assert numbers["max_stable_r0_at_trig_-0.19"] == 0.11

@@ -45,7 +45,7 @@ def test_compare_fronts_reads_cheaper_and_faster_fractions():
 @pytest.fixture(scope="module")
 def p2_attractor(p2, p2_gait):
     fields = {f: np.array([float(getattr(p2, f))]) for f in FIELDS}
-    return solve_chunk("continue", np.asarray(p2_gait.q)[None], np.array([1]), fields, fields, "spring", 120)
+    return solve_chunk("track", np.asarray(p2_gait.q)[None], np.array([1]), fields, fields, "spring", 120)
 
 
 def test_speed_and_mcot_of_a_period_one_gait_match_its_stride(p2, p2_attractor):
@@ -129,6 +129,23 @@ def test_make_figures_writes_every_figure_and_reuses_saved_atlases(tmp_path, imp
             fast = [m for speed, m in zip(g["speed"], g["mcot"]) if speed >= float(v)]
             assert row[name] == (min(fast) if fast else None), (name, v)
     assert set(numbers["k300_vs_k100"]) >= {"cheaper_fraction", "faster_fraction", "claim"}
+    # The atlas's breakdown and the basin lengths the README quotes, counted from the saved files.
+    with xr.open_dataset(tmp_path / "atlas_k100.nc") as ds:
+        status = ds["status"].values
+    counts = numbers["breakdown"]["k100"]
+    assert counts["points"] == 9 and counts["walk"] == int(np.sum(status == 0))
+    assert counts["walk"] + sum(counts["failures"].values()) == 9
+    at = numbers["points"]["p2"]
+    with xr.open_dataset(tmp_path / "atlas_basins_k100.nc") as ds:
+        lengths = ds["basin_dtheta_s"].values
+        i, j = (
+            int(np.argmin(np.abs(ds["r0"].values - at["r0"]))),
+            int(np.argmin(np.abs(ds["trig"].values - at["trig"]))),
+        )
+    assert numbers["basins"]["largest"][0] == np.nanmax(lengths)
+    assert numbers["basins"]["median"][0] == np.nanmedian(lengths)
+    p2 = numbers["basins"]["at"]["p2"]
+    assert p2 is None if np.isnan(lengths[i, j]) else p2[0] == lengths[i, j]
     lines.clear()
     make_figures(tmp_path, tiny, {"impulsive": tmp_path / "saved_impulsive.nc"}, log=lines.append)
     assert sum("reusing" in line for line in lines) == 4 and not any("computing" in line for line in lines)

@@ -3,7 +3,7 @@
 Basins are small (docs/model.md, "Finding gaits"), so a grid is solved by continuation in
 waves: wave 0 solves the seed points; each later wave solves every not-yet-solved neighbour
 (8-way) of the points the previous wave solved, by following that neighbour's orbit to the
-point in as many parameter sub-steps as it needs (``attractor.continued_attractors``): where
+point in as many parameter sub-steps as it needs (``attractors.continued_attractors``): where
 the orbit arrives stable it is the attractor; where it lost stability on the way (a
 period-doubling band) or could not be followed, walks from the tracked state find the new
 attractor. A point that failed from one neighbour is tried once more from another. When the
@@ -12,9 +12,13 @@ wave, across bands without gaits); when those stop too, ``find_gait`` (what ``tc
 does) searches every point still without a gait (``search=True``), and the waves go on from
 what it found. Only solved points are ever continued from: a failure's state is never used.
 
-A wave is cut into chunks of at most ``chunk_size`` points, and into at least ``workers``
-chunks when it has enough points (continuation waves are often smaller than a chunk); each
-chunk is one task submitted to a ``concurrent.futures.Executor`` (in-process by default). With
+A wave runs in two steps, each cut into chunks of at most ``chunk_size`` points, and into at
+least ``workers`` chunks when it has enough points (continuation waves are often smaller than a
+chunk): first every orbit is tracked (``attractors.tracked_attractors``), then the points where
+it did not arrive stable walk (``attractors_batch``), chunked afresh, so that the walks of the
+whole wave share vmapped blocks and are spread over the workers (tracking is cheap where the
+orbit arrives; one chunk's walks used to hold up the wave). Each chunk is one task submitted to
+a ``concurrent.futures.Executor`` (in-process by default). With
 ``store=DIR`` each finished chunk is written to ``DIR`` as it completes (atomically, with a
 checksum: ``store.py``), and a rerun with the same grid and store loads finished chunks instead
 of recomputing them (the waves are deterministic, so an interrupted sweep resumes where it
@@ -60,6 +64,9 @@ class InProcessExecutor(Executor):
         return future
 
 
+EXTRA_OUTPUTS = {"track": ("start",), "settle": (), "search": ("found",)}  # per task kind, beside OUTPUTS
+
+
 def solve_chunk(
     kind: str,
     qs: np.ndarray,
@@ -72,16 +79,18 @@ def solve_chunk(
 ) -> dict:
     """One chunk of an atlas (top-level, so that worker processes can run it).
 
-    ``kind == "continue"``: the attractors at the walkers ``fields`` continued from the
-    solved walkers ``sources`` whose period-``periods`` orbits pass through ``qs``
-    (``attractor.continued_attractors``). ``kind == "search"``: ``find_gait`` at each walker
+    The two steps of ``attractors.continued_attractors``, as separate tasks: ``kind == "track"``:
+    the orbits of the solved walkers ``sources`` (period ``periods``, through ``qs``) followed
+    to the walkers ``fields`` (``tracked_attractors``; ``start`` is where step 2 begins);
+    ``kind == "settle"``: ``attractors_batch`` from the states ``qs`` at the walkers ``fields``
+    (``periods``, ``sources`` unused). ``kind == "search"``: ``find_gait`` at each walker
     (``qs``, ``periods``, ``sources`` unused), its gait then measured as a continued one from
     itself; ``found`` marks the walkers where it found one. ``mode`` and ``pushoff_timing``: the
     walkers' static ``Params`` fields."""
     import jax
     import jax.numpy as jnp
 
-    from .attractors import continued_attractors
+    from .attractors import attractors_batch, continued_attractors, tracked_attractors
 
     # A worker process of the command line shares its persistent compilation cache.
     if os.environ.get("TCAACG_CACHE") and jax.config.jax_compilation_cache_dir != os.environ["TCAACG_CACHE"]:
@@ -89,28 +98,31 @@ def solve_chunk(
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     release_if_crowded()  # a process running many atlases must not run out of memory mappings
     target = Params(mode=mode, pushoff_timing=pushoff_timing, **fields)
-    if kind == "search":
-        from .gait import find_gait
+    if kind == "track":
+        found, start = tracked_attractors(
+            qs, periods, Params(mode=mode, pushoff_timing=pushoff_timing, **sources), target
+        )
+        return {**{name: np.asarray(getattr(found, name)) for name in OUTPUTS}, "start": start}
+    if kind == "settle":
+        got = attractors_batch(jnp.asarray(qs), target, n_iter)
+        return {name: np.asarray(getattr(got, name)) for name in OUTPUTS}
+    from .gait import find_gait
 
-        found = np.zeros(len(periods), bool)
-        qs, periods = np.zeros((len(periods), 3)), np.ones(len(periods), np.int64)
-        for i in range(len(periods)):
-            gait = find_gait(target[i])
-            if gait.status == "ok":
-                found[i], qs[i], periods[i] = True, gait.fixed_point, gait.period
-        out = {name: np.zeros((len(periods),) + ((3,) if name == "q" else ())) for name in OUTPUTS}
-        out["status"] = np.full(len(periods), Status.APERIODIC, np.int64)
-        if found.any():
-            pick = np.flatnonzero(found)
-            got = continued_attractors(jnp.asarray(qs[pick]), periods[pick], target[pick], target[pick], n_iter)
-            for name in OUTPUTS:
-                out[name][pick] = np.asarray(getattr(got, name))
-        out["found"] = found
-        return out
-    got = continued_attractors(
-        jnp.asarray(qs), periods, Params(mode=mode, pushoff_timing=pushoff_timing, **sources), target, n_iter
-    )
-    return {name: np.asarray(getattr(got, name)) for name in OUTPUTS}
+    found = np.zeros(len(periods), bool)
+    qs, periods = np.zeros((len(periods), 3)), np.ones(len(periods), np.int64)
+    for i in range(len(periods)):
+        gait = find_gait(target[i])
+        if gait.status == "ok":
+            found[i], qs[i], periods[i] = True, gait.fixed_point, gait.period
+    out = {name: np.zeros((len(periods),) + ((3,) if name == "q" else ())) for name in OUTPUTS}
+    out["status"] = np.full(len(periods), Status.APERIODIC, np.int64)
+    if found.any():
+        pick = np.flatnonzero(found)
+        got = continued_attractors(jnp.asarray(qs[pick]), periods[pick], target[pick], target[pick], n_iter)
+        for name in OUTPUTS:
+            out[name][pick] = np.asarray(getattr(got, name))
+    out["found"] = found
+    return out
 
 
 def _neighbours(index, shape):
@@ -176,29 +188,22 @@ def atlas(
             fields[n] = v[[ij[names.index(n)] for ij in points]]
         return fields
 
-    def run_wave(wave, starts, kind="continue"):
-        """``starts``: {target index: source index, or None for a seed} (kind "continue"), or
-        {target index: None} (kind "search")."""
-        order = sorted(starts)
+    def run_chunks(wave, kind, points, inputs, merge):
+        """Solve the grid points ``points`` in chunks of ``kind`` tasks (``solve_chunk``), each
+        loaded from the store when it holds it; ``inputs(points) -> (qs, periods, sources)``;
+        ``merge(points, out)`` takes each chunk's outputs, in order."""
         # At least one chunk per worker: continuation waves are often smaller than a chunk.
-        n_chunks = max(-(-len(order) // chunk_size), min(workers, -(-len(order) // MIN_SHARE)))
-        chunks = [[order[i] for i in c] for c in np.array_split(np.arange(len(order)), n_chunks)]
-        keys = OUTPUTS + (("found",) if kind == "search" else ())
+        n_chunks = max(-(-len(points) // chunk_size), min(workers, -(-len(points) // MIN_SHARE)))
+        chunks = [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
+        keys = OUTPUTS + EXTRA_OUTPUTS[kind]
         futures = []
         for c, chunk in enumerate(chunks):
-            path = None if store is None else store / f"{key}-wave{wave:04d}-chunk{c:04d}.npz"
+            path = None if store is None else store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
             out = None if path is None else load_chunk(path, keys, len(chunk))
             if out is not None:
                 futures.append((chunk, path, out, None))
                 continue
-            sources = [ij if starts[ij] is None else starts[ij] for ij in chunk]
-            if kind == "search":
-                qs, periods = np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64)
-            else:
-                qs = np.stack([seeds[ij][0] if starts[ij] is None else result["q"][starts[ij]] for ij in chunk])
-                periods = np.array(
-                    [seeds[ij][1] if starts[ij] is None else result["period"][starts[ij]] for ij in chunk]
-                )
+            qs, periods, sources = inputs(chunk)
             task = (
                 kind,
                 qs,
@@ -215,18 +220,65 @@ def atlas(
                 out = future.result()
                 if path is not None:
                     save_chunk(path, out)
-            for k, ij in enumerate(chunk):
-                if kind == "search":
-                    searched[ij] = True
-                    if not out["found"][k] and result["status"][ij] >= 0:
-                        continue  # keep the code continuation gave
-                else:
-                    attempts[ij] += 1
-                if result["status"][ij] != Status.OK:
-                    for name in OUTPUTS:
-                        result[name][ij] = out[name][k]
+            merge(chunk, out)
             if progress is not None:
                 progress(int(np.sum(result["status"] >= 0)), total)
+
+    def keep(ij, out, k):
+        if result["status"][ij] != Status.OK:
+            for name in OUTPUTS:
+                result[name][ij] = out[name][k]
+
+    def run_wave(wave, starts, kind):
+        """``starts``: {target index: source index, or None for a seed} (kind "continue"), or
+        {target index: None} (kind "search")."""
+        if kind == "search":
+
+            def merge_search(chunk, out):
+                for k, ij in enumerate(chunk):
+                    searched[ij] = True
+                    if out["found"][k] or result["status"][ij] < 0:  # else keep the code continuation gave
+                        keep(ij, out, k)
+
+            blank = lambda chunk: (np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64), chunk)  # noqa: E731
+            run_chunks(wave, "search", sorted(starts), blank, merge_search)
+            return
+
+        def source(ij):  # (state, period) of the orbit continued to ij
+            return seeds[ij] if starts[ij] is None else (result["q"][starts[ij]], result["period"][starts[ij]])
+
+        # Step 1, tracking, chunked by the period of the orbit followed (the blocks of a period
+        # are vmapped together); step 2, the walks, for every point of the wave where the orbit
+        # did not arrive stable, chunked afresh so that the wave's walks share blocks and workers.
+        order = sorted(starts, key=lambda ij: (int(source(ij)[1]), ij))
+        untracked = {}  # {point: start state} where the orbit did not arrive stable
+
+        def track_inputs(chunk):
+            qs, periods = zip(*(source(ij) for ij in chunk))
+            return np.stack(qs), np.array(periods, np.int64), [ij if starts[ij] is None else starts[ij] for ij in chunk]
+
+        def merge_track(chunk, out):
+            for k, ij in enumerate(chunk):
+                attempts[ij] += 1
+                if out["status"][k] == Status.OK:
+                    keep(ij, out, k)
+                else:
+                    untracked[ij] = out["start"][k]  # where step 2 begins
+
+        def merge_settle(chunk, out):
+            for k, ij in enumerate(chunk):
+                keep(ij, out, k)
+
+        run_chunks(wave, "track", order, track_inputs, merge_track)
+        if untracked:
+            rest = [ij for ij in order if ij in untracked]
+            run_chunks(
+                wave,
+                "settle",
+                rest,
+                lambda chunk: (np.stack([untracked[ij] for ij in chunk]), None, chunk),
+                merge_settle,
+            )
 
     def next_wave(solved_now):
         starts = {}
@@ -417,9 +469,9 @@ def breakdown(ds) -> dict:
     }
 
 
-def breakdown_line(ds) -> str:
-    """``breakdown`` in one line, as ``tcaacg atlas`` prints it."""
-    b = breakdown(ds)
+def breakdown_line(b: dict) -> str:
+    """A ``breakdown`` in one line, as ``tcaacg atlas`` prints it (also from its JSON form, as
+    ``numbers.json`` holds it: periods as strings)."""
     periods = ", ".join(f"{n} period {p}" for p, n in b["stable_by_period"].items()) or "none"
     failures = ", ".join(f"{name} {n}" for name, n in b["failures"].items()) or "none"
     return f"{b['walk']} of {b['points']} points walk, {b['stable']} stable ({periods}); no gait: {failures}"

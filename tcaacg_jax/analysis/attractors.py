@@ -157,13 +157,19 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
             states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
             return states[-1] - q, states, step_infos, status
 
-        def polish(_, q):
-            res, _, _, status = residual(q)
+        def polish(i, carry):
+            # One residual per pass, the last pass only measuring: one copy of the orbit's
+            # steps in the compiled program instead of two.
+            q = carry[0]
+            res, states, step_infos, status = residual(q)
             dq = jnp.linalg.solve(chord, -res)
-            return jnp.where((status == Status.OK) & jnp.all(jnp.isfinite(dq)), q + dq, q)
+            move = (i < newton_steps) & (status == Status.OK) & jnp.all(jnp.isfinite(dq))
+            return jnp.where(move, q + dq, q), res, states, step_infos, status
 
-        q_ref = jax.lax.fori_loop(0, newton_steps, polish, tail[-1 - safe_period])
-        res, states, step_infos, status = residual(q_ref)
+        start = tail[-1 - safe_period]
+        first_pass = jax.eval_shape(residual, start)
+        zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), first_pass)
+        q_ref, res, states, step_infos, status = jax.lax.fori_loop(0, newton_steps + 1, polish, (start, *zeros))
         res_norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
         # The orbit: q_ref and the states after its first P - 1 steps (``states`` holds the
         # last 8 states of the P steps, so the orbit's rows end at index 8 - 1 - 1).
@@ -284,6 +290,39 @@ def _track_batch(qs, p_src, p_tgt, period, config):
     return jax.vmap(one)(qs, p_src, p_tgt)
 
 
+def tracked_attractors(
+    qs, periods, p_src, p_tgt, config: SolverConfig = DEFAULT_CONFIG, sub_batch: int = 32
+) -> tuple[Attractor, np.ndarray]:
+    """Step 1 of ``continued_attractors``: the neighbour's orbit followed to each target.
+
+    Returns ``(found, starts)``, numpy arrays: ``found`` the attractor where the orbit arrived
+    stable (status OK), else status ``APERIODIC``; ``starts`` (n, 3) the state step 2 walks from,
+    the tracked state where tracking arrived, else ``qs``. Vmapped in blocks of ``sub_batch``
+    per period."""
+    qs = np.asarray(qs, np.float64)
+    periods = np.asarray(periods)
+    n = len(qs)
+    found, starts = None, qs.copy()
+    for period in np.unique(periods):
+        index = np.flatnonzero(periods == period)
+        for rows, padded in blocks(index, sub_batch):
+            take = _rows(padded)
+            arrived, q_end, block = _track_batch(
+                jnp.asarray(qs[padded]),
+                jax.tree_util.tree_map(take, p_src),
+                jax.tree_util.tree_map(take, p_tgt),
+                int(period),
+                config,
+            )
+            if found is None:
+                found = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), block)
+            for name in Attractor.__dataclass_fields__:
+                getattr(found, name)[rows] = np.asarray(getattr(block, name))[: len(rows)]
+            arrived = np.asarray(arrived)[: len(rows)]
+            starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
+    return found, starts
+
+
 def continued_attractors(
     qs, periods, p_src, p_tgt, n_iter: int = 120, config: SolverConfig = DEFAULT_CONFIG, sub_batch: int = 32
 ) -> Attractor:
@@ -292,34 +331,15 @@ def continued_attractors(
 
     1. The neighbour's orbit is followed to the target by ``continuation.track`` (adaptive
        sub-steps in the parameter, Newton on G^P at each): where it arrives stable, that is
-       the attractor (the same branch, so a gait is never lost to a jump).
+       the attractor (the same branch, so a gait is never lost to a jump). ``tracked_attractors``.
     2. Elsewhere (the orbit lost stability on the way, e.g. in a period-doubling band, or it
        could not be followed: a fold, a failure boundary) ``attractors_batch`` runs from the
        tracked state where tracking arrived, else from the neighbour's state: Newton for
        period 1, then the walks from either side of it that settle to the new attractor
        (period 2P past a doubling) — a failed start is never used.
-    Vmapped in blocks of ``sub_batch`` per period, as ``attractors_batch``."""
-    qs = np.asarray(qs, np.float64)
-    periods = np.asarray(periods)
-    n = len(qs)
-    result, starts = None, qs.copy()
-    for period in np.unique(periods):
-        index = np.flatnonzero(periods == period)
-        for rows, padded in blocks(index, sub_batch):
-            take = _rows(padded)
-            arrived, q_end, found = _track_batch(
-                jnp.asarray(qs[padded]),
-                jax.tree_util.tree_map(take, p_src),
-                jax.tree_util.tree_map(take, p_tgt),
-                int(period),
-                config,
-            )
-            if result is None:
-                result = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), found)
-            for name in Attractor.__dataclass_fields__:
-                getattr(result, name)[rows] = np.asarray(getattr(found, name))[: len(rows)]
-            arrived = np.asarray(arrived)[: len(rows)]
-            starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
+    Vmapped in blocks of ``sub_batch`` per period, as ``attractors_batch``. (The atlas runs the
+    two steps as separate tasks, so that the walks of a whole wave share blocks.)"""
+    result, starts = tracked_attractors(qs, periods, p_src, p_tgt, config, sub_batch)
     rest = np.flatnonzero(result.status != Status.OK)
     if len(rest):
         take = _rows(rest)

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
@@ -26,6 +27,7 @@ from ..model.liftoff import min_swing_angle
 from ..model.status import PUSHOFF_CLASS_NAMES, Status
 
 PERIODS = (1, 2, 4, 8)
+NEWTON_BLOCK = 32  # starts per compiled Newton batch of find_gait's last resort
 
 
 class FixedPoint(eqx.Module):
@@ -325,12 +327,17 @@ def find_gait(
                 return gait
 
     walked = np.all(np.asarray(winfos.status[:, :3]) == Status.OK, axis=1)  # rows after a failure stay zero
-    if walked.any():
-        fps = _fixed_points_batch(jnp.asarray(starts[walked]), params, 1, config)
-        good = np.asarray(fps.converged) & (np.asarray(fps.max_abs_eig) < 1)
+    if not walked.any():
+        return Gait(status="no_gait", search="no coarse start walked three steps")
+    # Newton from the starts that walked, in fixed blocks (one compiled shape for any count),
+    # until a block gives a stable fixed point.
+    unstable = 0
+    for rows, rows_padded in blocks(np.flatnonzero(walked), NEWTON_BLOCK):
+        fps = _fixed_points_batch(jnp.asarray(starts[rows_padded]), params, 1, config)
+        converged = np.asarray(fps.converged)[: len(rows)]
+        good = converged & (np.asarray(fps.max_abs_eig)[: len(rows)] < 1)
         if good.any():
             q = np.asarray(fps.q)[np.argmax(good)]
             return describe(q, params, 1, config, search="Newton from coarse starts")
-        unstable = int(np.sum(np.asarray(fps.converged)))
-        return Gait(status="no_gait", search=f"no walk settled; Newton found {unstable} unstable period-1 fixed points")
-    return Gait(status="no_gait", search="no coarse start walked three steps")
+        unstable += int(np.sum(converged))
+    return Gait(status="no_gait", search=f"no walk settled; Newton found {unstable} unstable period-1 fixed points")

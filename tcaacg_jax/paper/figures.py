@@ -170,8 +170,8 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     ``impulsive_post_pinned``, ``impulsive_simultaneous``), else ``out/atlas_<name>.nc`` is used when present and
     computed and saved when not (``model_atlases``). ``workers``: processes per atlas.
     Returns ``numbers.json``'s content."""
-    from ..analysis.atlas import point_params
-    from ..analysis.basins import basin_slice
+    from ..analysis.atlas import breakdown, point_params
+    from ..analysis.basins import VARIABLES, basin_slice
     from ..analysis.pareto import cheapest_at_speed, stable_gaits
     from ..plots.atlas import plot_atlas, plot_fronts, plot_metric
     from ..plots.basins import plot_basin_slice, plot_basins
@@ -223,6 +223,15 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         "points": {name: dict(zip(("r0", "trig", "speed", "mcot"), p)) for name, p in points.items()},
         "p_star": None if star is None else dict(zip(("r0", "trig", "speed", "mcot", "basin_sum"), star)),
         "stable_gaits": {name: int(len(g["speed"])) for name, g in gaits.items()},
+        # What each atlas holds, by period and by failure code (as ``tcaacg atlas`` prints it).
+        "breakdown": {name: breakdown(d) for name, d in ds.items()},
+        # Scaled basin lengths (theta_s', theta_n, theta_n'): at the sample gaits (None off the
+        # basins' sub-grid) and their median and largest over every gait with basins.
+        "basins": {
+            "at": {name: _basin_at(k100, *p[:2]) for name, p in {**points, **({"p*": star} if star else {})}.items()},
+            "median": [_over_finite(np.median, k100[v].values) for v in VARIABLES],
+            "largest": [_over_finite(np.max, k100[v].values) for v in VARIABLES],
+        },
         "k300_vs_impulsive": front_summary(gaits["k300"], gaits["impulsive"]),
         "k300_vs_k100": front_summary(gaits["k300"], gaits["k100"]),
         # The README's Fig. 6 table: the least mCoT of the stable gaits at least this fast, per model.
@@ -251,6 +260,22 @@ def _runs(x, mask) -> list:
 
 def _fraction(x: float) -> float | None:
     return None if np.isnan(x) else float(x)
+
+
+def _over_finite(reduce, x) -> float | None:
+    """``reduce`` over the finite values of ``x``; None when there are none."""
+    x = np.asarray(x)[np.isfinite(x)]
+    return float(reduce(x)) if x.size else None
+
+
+def _basin_at(ds, r0: float, trig: float) -> list | None:
+    """The three scaled basin lengths of the atlas-with-basins ``ds`` at its grid point nearest
+    (r0, trig), or None where they were not computed."""
+    from ..analysis.basins import VARIABLES
+
+    i, j = int(np.argmin(np.abs(ds["r0"].values - r0))), int(np.argmin(np.abs(ds["trig"].values - trig)))
+    lengths = [float(ds[v].values[i, j]) for v in VARIABLES]
+    return None if np.isnan(lengths).any() else lengths
 
 
 def front_summary(a: dict, b: dict) -> dict:
