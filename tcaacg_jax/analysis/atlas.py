@@ -188,13 +188,16 @@ def atlas(
             fields[n] = v[[ij[names.index(n)] for ij in points]]
         return fields
 
-    def run_chunks(wave, kind, points, inputs, merge):
-        """Solve the grid points ``points`` in chunks of ``kind`` tasks (``solve_chunk``), each
-        loaded from the store when it holds it; ``inputs(points) -> (qs, periods, sources)``;
-        ``merge(points, out)`` takes each chunk's outputs, in order."""
-        # At least one chunk per worker: continuation waves are often smaller than a chunk.
-        n_chunks = max(-(-len(points) // chunk_size), min(workers, -(-len(points) // MIN_SHARE)))
-        chunks = [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
+    def run_chunks(wave, kind, groups, inputs, merge):
+        """Solve the grid points of ``groups`` (lists of points) in chunks of ``kind`` tasks
+        (``solve_chunk``), each loaded from the store when it holds it; ``inputs(points) ->
+        (qs, periods, sources)``; ``merge(points, out)`` takes each chunk's outputs, in order."""
+        chunks = []
+        for points in groups:
+            # Each group in at least one chunk per worker: continuation waves are often smaller
+            # than a chunk, and the workers should share the costly groups.
+            n_chunks = max(-(-len(points) // chunk_size), min(workers, -(-len(points) // MIN_SHARE)))
+            chunks += [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
         keys = OUTPUTS + EXTRA_OUTPUTS[kind]
         futures = []
         for c, chunk in enumerate(chunks):
@@ -241,16 +244,19 @@ def atlas(
                         keep(ij, out, k)
 
             blank = lambda chunk: (np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64), chunk)  # noqa: E731
-            run_chunks(wave, "search", sorted(starts), blank, merge_search)
+            run_chunks(wave, "search", [sorted(starts)], blank, merge_search)
             return
 
         def source(ij):  # (state, period) of the orbit continued to ij
             return seeds[ij] if starts[ij] is None else (result["q"][starts[ij]], result["period"][starts[ij]])
 
-        # Step 1, tracking, chunked by the period of the orbit followed (the blocks of a period
-        # are vmapped together); step 2, the walks, for every point of the wave where the orbit
+        # Step 1, tracking, chunked per period of the orbit followed (its cost grows with the
+        # period, and the blocks of a period are vmapped together), the longest periods first so
+        # that they start first; step 2, the walks, for every point of the wave where the orbit
         # did not arrive stable, chunked afresh so that the wave's walks share blocks and workers.
-        order = sorted(starts, key=lambda ij: (int(source(ij)[1]), ij))
+        order = sorted(starts, key=lambda ij: (-int(source(ij)[1]), ij))
+        periods = [int(source(ij)[1]) for ij in order]
+        by_period = [[ij for ij, p in zip(order, periods) if p == period] for period in dict.fromkeys(periods)]
         untracked = {}  # {point: start state} where the orbit did not arrive stable
 
         def track_inputs(chunk):
@@ -269,13 +275,13 @@ def atlas(
             for k, ij in enumerate(chunk):
                 keep(ij, out, k)
 
-        run_chunks(wave, "track", order, track_inputs, merge_track)
+        run_chunks(wave, "track", by_period, track_inputs, merge_track)
         if untracked:
             rest = [ij for ij in order if ij in untracked]
             run_chunks(
                 wave,
                 "settle",
-                rest,
+                [rest],
                 lambda chunk: (np.stack([untracked[ij] for ij in chunk]), None, chunk),
                 merge_settle,
             )
