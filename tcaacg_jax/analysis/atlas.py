@@ -162,7 +162,7 @@ def atlas(
     executor = executor or InProcessExecutor()
     store = None if store is None else Path(store)
     seeds = {tuple(ij): (s if isinstance(s, tuple) else (s, 1)) for ij, s in seeds.items()}
-    key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search)
+    key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers)
     if store is not None:
         store.mkdir(parents=True, exist_ok=True)
 
@@ -326,8 +326,10 @@ def atlas(
     return result
 
 
-def _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search) -> str:
-    """A short hash naming this sweep's chunk files, so a store can hold several sweeps."""
+def _grid_key(base, axes, seeds, n_iter, chunk_size, workers) -> str:
+    """A short hash naming this sweep's chunk files, so a store can hold several sweeps. Not of
+    ``search``: the waves before the first search are the same either way, so a sweep stored
+    with ``search=False`` resumes with ``search=True`` into its search (its chunks: ``search``)."""
     spec = {
         "base": {f: float(getattr(base, f)) for f in FIELDS},
         "mode": base.mode,
@@ -338,7 +340,6 @@ def _grid_key(base, axes, seeds, n_iter, chunk_size, workers, search) -> str:
         "n_iter": n_iter,
         "chunk_size": chunk_size,
         "workers": workers,
-        "search": search,
     }
     return store_key(spec)
 

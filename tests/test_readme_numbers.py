@@ -1,0 +1,66 @@
+"""The numbers the README's Results quote from the paper-resolution run are the ones that run
+wrote: ``docs/numbers_paper.json`` is the ``numbers.json`` of ``tcaacg figures --resolution
+paper`` (the command under "Basins of attraction"), and each claim below is looked up in the
+README at the precision the README prints it. Editing a number in one place and not the other
+fails here; so does a re-run whose numbers.json changes a quoted figure.
+
+The committed file is from the run that made the README's figures, before numbers.json held
+the Fig. 6 table, the atlases' breakdowns and the basin lengths; those README numbers are
+pinned once that run is made again (hours on 2 cores)."""
+
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+NUMBERS = json.loads((ROOT / "docs" / "numbers_paper.json").read_text())
+
+
+def signed(x: float, digits: int) -> str:
+    """``x`` as the README prints it, with a typographic minus."""
+    return f"{x:.{digits}f}".replace("-", "−")
+
+
+def percent(x: float) -> str:
+    return f"{100 * x:+.0f} %".replace("-", "−")
+
+
+def quoted(text: str):
+    assert text in README, f"README does not quote {text!r} (from docs/numbers_paper.json)"
+
+
+def test_the_run_is_the_paper_resolution():
+    assert NUMBERS["resolution"] == "paper"
+    assert NUMBERS["grids"]["k100"] == {"r0": [0.0, 0.16, 161], "trig": [-0.6, 0.3, 91]}
+
+
+def test_the_stable_gait_counts():
+    counts = NUMBERS["stable_gaits"]
+    quoted(f"{counts['k100']:,} have a stable gait")
+    quoted(f"{counts['k300']:,}\nstable")
+    quoted(f"{counts['impulsive']} of 129 walk")
+
+
+def test_the_paper_numbers_table():
+    n = NUMBERS["paper_numbers_k100"]
+    quoted(f"| r0 above which the spring extends in single support | 0.078 m | {n['extension_r0']:.3f} m |")
+    quoted(f"| largest stable r0 at θ_trig = −0.19 | 0.1435 m | {n['max_stable_r0_at_trig_-0.19']:.3f} m |")
+    low, high = n["speed_range_p_ssp"]
+    quoted(f"| 0.8–1.2 m/s | {low:.2f}–{high:.2f} m/s |")
+
+
+def test_the_sample_gaits_and_their_ratios():
+    points = {**NUMBERS["points"], "p*": NUMBERS["p_star"]}
+    for name, p in points.items():
+        quoted(f"| {p['r0']:.3f} | {signed(p['trig'], 2)} | {p['speed']:.3f} | {p['mcot']:.4f} |")
+    p1, p2, p3 = (points[n] for n in ("p1", "p2", "p3"))
+    quoted(f"| p2 vs p1, mCoT | ≈ −35 % | {percent(p2['mcot'] / p1['mcot'] - 1)} |")
+    quoted(f"| p2 vs p1, speed | ≈ −10 % | {percent(p2['speed'] / p1['speed'] - 1)} |")
+    quoted(f"| p2 vs p3, speed | ≈ +32 % | {percent(p2['speed'] / p3['speed'] - 1)} |")
+
+
+def test_k300_against_the_impulsive_pushoff():
+    versus = NUMBERS["k300_vs_impulsive"]
+    low, high = versus["speeds"]
+    assert versus["cheaper_fraction"] == versus["faster_fraction"] == 0.0  # "0 % of either range"
+    quoted(f"k = 300 at every speed both reach ({low:.2f}–{high:.2f} m/s) and faster at every cost (0 % of either")
