@@ -6,7 +6,14 @@ Jacobians, same tolerances), measured on a sample of the atlas's own points in t
     python benchmarks/bench_atlas.py [--r0 0:0.16:161 --trig -0.6:0.3:91] [--workers 2]
                                      [--sizes 32,128,512] [--scipy-points 12] [--atlas FILE.nc]
 
-``--atlas FILE.nc`` reuses a saved atlas (its wall time is then not measured) for the sample.
+``--atlas FILE.nc`` reuses a saved atlas (its wall time is then not measured) for the sample;
+``--no-search`` times the atlas without its ``find_gait`` search (continuation only); ``--store
+DIR`` passes a chunk store to it (a killed run resumes there). It also reports the atlas's
+peak memory (its process tree, sampled from /proc: ``memory.py``) and the XLA compile seconds of
+each program of a 3 x 3 atlas. What limits the figure: the waves' barriers (a wave waits for its
+slowest chunk), the lockstep of each vmapped block, and ``find_gait`` at every point left
+without a gait (a serial search per point).
+
 The sample: grid points in the order of a random permutation, each started from the fixed
 point of its solved neighbour, as the atlas's continuation does.
 """
@@ -134,7 +141,7 @@ def _settle(start, p):
 
 
 # ---------------------------------------------------------------- measurements
-COMPILE_GRID = {"r0": (0.105, 0.11, 0.115), "theta_trig": (-0.26, -0.25, -0.24)}  # 3 x 3 around p2
+COMPILE_GRID = {"r0": (0.105, 0.11, 0.115), "trig": (-0.26, -0.25, -0.24)}  # 3 x 3 around p2
 
 
 def program_compile_times(tc) -> list[tuple[str, float]]:
@@ -191,6 +198,9 @@ def main():
     ap.add_argument("--sizes", default="32,128,512")
     ap.add_argument("--scipy-points", type=int, default=12)
     ap.add_argument("--atlas", default=None, help="reuse this atlas file instead of computing one")
+    ap.add_argument(
+        "--no-search", action="store_true", help="pass --no-search to the atlas command (continuation only)"
+    )
     ap.add_argument("--store", default=None, help="pass --store DIR to the atlas command (chunks streamed to DIR)")
     ap.add_argument("--core", type=int, default=None, help="pin the JAX and scipy rates to this core (default: lowest)")
     args = ap.parse_args()
@@ -203,6 +213,7 @@ def main():
         out = ROOT / "benchmarks" / "bench_atlas_k100.nc"
         cmd = [sys.executable, "-m", "tcaacg_jax.cli", "atlas", "--k", "100", f"--r0={args.r0}", f"--trig={args.trig}"]
         cmd += ["--workers", str(args.workers), "-o", str(out)] + (["--store", args.store] if args.store else [])
+        cmd += ["--no-search"] if args.no_search else []
         # A compilation cache of its own, empty: compilation is part of the figure.
         env = dict(os.environ, TCAACG_CACHE=tempfile.mkdtemp(prefix="bench_atlas_cache_"))
         t = time.perf_counter()
