@@ -74,6 +74,32 @@ def test_many_chunks_and_a_resumed_store_give_the_same_atlas(base, seeds, one_ch
         assert_same_atlas(out, one_chunk)
 
 
+@pytest.mark.slow
+def test_a_store_made_without_the_search_resumes_into_it(base, seeds, tmp_path):
+    """The waves before the search are the same with or without it, so the store's key leaves
+    ``search`` out: a rerun with the search loads every continuation chunk, computes only the
+    search's chunks (and the waves after it), and equals a run with the search from scratch."""
+    atlas(base, AXES, seeds, chunk_size=4, store=tmp_path, search=False)
+    before = {f.name for f in tmp_path.glob("*.npz")}
+    again, calls = CountingExecutor(), []
+    resumed = atlas(
+        base,
+        AXES,
+        seeds,
+        chunk_size=4,
+        store=tmp_path,
+        executor=again,
+        search=True,
+        progress=lambda *c: calls.append(c),
+    )
+    new = {f.name for f in tmp_path.glob("*.npz")} - before
+    assert resumed["searched"].any() and any("-search" in name for name in new)
+    # Progress counts the searched points too: the total grows by them, and ends done.
+    assert calls[0][1] == 12 and calls[-1] == (12 + resumed["searched"].sum(),) * 2
+    assert again.submitted == len(new)  # nothing of the first run was computed again
+    assert_same_atlas(resumed, atlas(base, AXES, seeds, chunk_size=4, search=True))
+
+
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):
     ds = to_dataset(one_chunk, base, AXES)
     assert ds["fixed_point"].dims == ("r0", "trig", "component")

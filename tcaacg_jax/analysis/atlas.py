@@ -150,8 +150,10 @@ def atlas(
     ``(i, j)``) to a start state (period 1) or a ``(state, period)`` pair of a gait there.
     Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
     ``attempts`` and ``searched``. ``workers``: how many chunks the executor runs at once.
-    ``progress``: ``True`` for a tqdm progress bar (points with a result), a callable
-    ``progress(done, total)`` called after every chunk, or False/None for none. ``search``:
+    ``progress``: ``True`` for a tqdm progress bar, a callable ``progress(done, total)`` called
+    after every chunk, or False/None for none: ``done`` counts the points with a result and the
+    points searched, ``total`` the grid's points plus those the search has been given (it grows
+    when the search starts). ``search``:
     run ``find_gait`` at every point that continuation leaves without a gait (module
     docstring); every gait ``tcaacg walk`` finds at a grid point is then in the atlas."""
     names = list(axes)
@@ -178,7 +180,11 @@ def atlas(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total, unit="point", desc="atlas", smoothing=0.1)
-        progress = lambda done, _: bar.update(done - bar.n)  # noqa: E731
+
+        def progress(done, work):
+            bar.total = work
+            bar.update(done - bar.n)
+
     elif not callable(progress):
         progress = None  # False or None: no progress report
 
@@ -188,7 +194,9 @@ def atlas(
             fields[n] = v[[ij[names.index(n)] for ij in points]]
         return fields
 
-    def run_chunks(wave, kind, groups, inputs, merge):
+    to_search = [0]  # points given to the search so far (progress)
+
+    def run_chunks(wave, kind, groups, inputs, merge, size=chunk_size):
         """Solve the grid points of ``groups`` (lists of points) in chunks of ``kind`` tasks
         (``solve_chunk``), each loaded from the store when it holds it; ``inputs(points) ->
         (qs, periods, sources)``; ``merge(points, out)`` takes each chunk's outputs, in order."""
@@ -196,7 +204,7 @@ def atlas(
         for points in groups:
             # Each group in at least one chunk per worker: continuation waves are often smaller
             # than a chunk, and the workers should share the costly groups.
-            n_chunks = max(-(-len(points) // chunk_size), min(workers, -(-len(points) // MIN_SHARE)))
+            n_chunks = max(-(-len(points) // size), min(workers, -(-len(points) // MIN_SHARE)))
             chunks += [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
         keys = OUTPUTS + EXTRA_OUTPUTS[kind]
         futures = []
@@ -225,7 +233,7 @@ def atlas(
                     save_chunk(path, out)
             merge(chunk, out)
             if progress is not None:
-                progress(int(np.sum(result["status"] >= 0)), total)
+                progress(int(np.sum(result["status"] >= 0) + np.sum(searched)), total + to_search[0])
 
     def keep(ij, out, k):
         if result["status"][ij] != Status.OK:
@@ -244,7 +252,10 @@ def atlas(
                         keep(ij, out, k)
 
             blank = lambda chunk: (np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64), chunk)  # noqa: E731
-            run_chunks(wave, "search", [sorted(starts)], blank, merge_search)
+            # find_gait runs point by point, so small chunks cost nothing in speed and report
+            # progress (and reach the store) every few points.
+            to_search[0] += len(starts)
+            run_chunks(wave, "search", [sorted(starts)], blank, merge_search, size=min(chunk_size, MIN_SHARE))
             return
 
         def source(ij):  # (state, period) of the orbit continued to ij
