@@ -828,7 +828,8 @@ def build_parser():
         "--no-search",
         action="store_true",
         help="skip the find_gait search at the points continuation leaves without a gait (faster on grids with "
-        "large regions without gaits; a gait walk finds there may then be missing)",
+        "large regions without gaits; a gait walk finds there may then be missing; with --store, the same "
+        "command without --no-search later resumes into the search)",
     )
     sweep.set_defaults(run=_atlas)
 
