@@ -14,10 +14,11 @@ what it found. Only solved points are ever continued from: a failure's state is 
 
 A wave runs in two steps, each cut into chunks of at most ``chunk_size`` points, and into at
 least ``workers`` chunks when it has enough points (continuation waves are often smaller than a
-chunk): first every orbit is tracked (``attractors.tracked_attractors``), then the points where
-it did not arrive stable walk (``attractors_batch``), chunked afresh, so that the walks of the
-whole wave share vmapped blocks and are spread over the workers (tracking is cheap where the
-orbit arrives; one chunk's walks used to hold up the wave). Each chunk is one task submitted to
+chunk): first every orbit is tracked (``attractors.tracked_attractors``), chunked per period
+of the orbit, longest first (tracking a period-P orbit costs P maps per Newton iteration, so
+the long periods held up whole waves while the other workers idled), then the points where it
+did not arrive stable walk (``attractors_batch``), chunked afresh, so that the walks of the
+whole wave share vmapped blocks and workers. Each chunk is one task submitted to
 a ``concurrent.futures.Executor`` (in-process by default). With
 ``store=DIR`` each finished chunk is written to ``DIR`` as it completes (atomically, with a
 checksum: ``store.py``), and a rerun with the same grid and store loads finished chunks instead
@@ -194,7 +195,7 @@ def atlas(
             fields[n] = v[[ij[names.index(n)] for ij in points]]
         return fields
 
-    to_search = [0]  # points given to the search so far (progress)
+    to_search = 0  # points given to the search so far (progress)
 
     def run_chunks(wave, kind, groups, inputs, merge, size=chunk_size):
         """Solve the grid points of ``groups`` (lists of points) in chunks of ``kind`` tasks
@@ -233,7 +234,7 @@ def atlas(
                     save_chunk(path, out)
             merge(chunk, out)
             if progress is not None:
-                progress(int(np.sum(result["status"] >= 0) + np.sum(searched)), total + to_search[0])
+                progress(int(np.sum(result["status"] >= 0) + np.sum(searched)), total + to_search)
 
     def keep(ij, out, k):
         if result["status"][ij] != Status.OK:
@@ -243,6 +244,7 @@ def atlas(
     def run_wave(wave, starts, kind):
         """``starts``: {target index: source index, or None for a seed} (kind "continue"), or
         {target index: None} (kind "search")."""
+        nonlocal to_search
         if kind == "search":
 
             def merge_search(chunk, out):
@@ -254,7 +256,7 @@ def atlas(
             blank = lambda chunk: (np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64), chunk)  # noqa: E731
             # find_gait runs point by point, so small chunks cost nothing in speed and report
             # progress (and reach the store) every few points.
-            to_search[0] += len(starts)
+            to_search += len(starts)
             run_chunks(wave, "search", [sorted(starts)], blank, merge_search, size=min(chunk_size, MIN_SHARE))
             return
 

@@ -193,17 +193,13 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     _save(plot_atlas(k100, samples), out, "fig3_k100", written)
     points = paper_points(k100)
     star = p_star(k100)
-    marks = {name: p[:2] for name, p in points.items()}
-    if star is not None:
-        marks["p*"] = star[:2]
+    samples_and_star = {**points, **({"p*": star} if star else {})}
+    marks = {name: p[:2] for name, p in samples_and_star.items()}
     for metric in ("speed", "mcot"):
-        _save(plot_metric(k100, metric, {**points, **({"p*": star} if star else {})}), out, f"fig4_{metric}", written)
+        _save(plot_metric(k100, metric, samples_and_star), out, f"fig4_{metric}", written)
     _save(plot_basins(k100, marks), out, "fig5_basins", written)
     if star is not None:
-        i, j = (
-            int(np.argmin(np.abs(k100["r0"].values - star[0]))),
-            int(np.argmin(np.abs(k100["trig"].values - star[1]))),
-        )
+        i, j = _nearest(k100, *star[:2])
         q, period = k100["fixed_point"].values[i, j], int(k100["period"].values[i, j])
         n = res["slice_n"]
         codes, values = basin_slice(q, period, point_params(k100, (i, j)), coords=(0, 2), n=(n, n), progress=True)
@@ -228,7 +224,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         # Scaled basin lengths (theta_s', theta_n, theta_n'): at the sample gaits (None off the
         # basins' sub-grid) and their median and largest over every gait with basins.
         "basins": {
-            "at": {name: _basin_at(k100, *p[:2]) for name, p in {**points, **({"p*": star} if star else {})}.items()},
+            "at": {name: _basin_at(k100, *p[:2]) for name, p in samples_and_star.items()},
             "median": [_over_finite(np.median, k100[v].values) for v in VARIABLES],
             "largest": [_over_finite(np.max, k100[v].values) for v in VARIABLES],
         },
@@ -268,12 +264,17 @@ def _over_finite(reduce, x) -> float | None:
     return float(reduce(x)) if x.size else None
 
 
+def _nearest(ds, r0: float, trig: float) -> tuple[int, int]:
+    """The index of the grid point of the (r0, trig) atlas ``ds`` nearest (r0, trig)."""
+    return int(np.argmin(np.abs(ds["r0"].values - r0))), int(np.argmin(np.abs(ds["trig"].values - trig)))
+
+
 def _basin_at(ds, r0: float, trig: float) -> list | None:
     """The three scaled basin lengths of the atlas-with-basins ``ds`` at its grid point nearest
     (r0, trig), or None where they were not computed."""
     from ..analysis.basins import VARIABLES
 
-    i, j = int(np.argmin(np.abs(ds["r0"].values - r0))), int(np.argmin(np.abs(ds["trig"].values - trig)))
+    i, j = _nearest(ds, r0, trig)
     lengths = [float(ds[v].values[i, j]) for v in VARIABLES]
     return None if np.isnan(lengths).any() else lengths
 
