@@ -856,7 +856,12 @@ def build_parser():
     figs = sub.add_parser(
         "figures", help="compute what is missing and write the paper's Figs. 3-6 (PNG and PDF) and numbers.json"
     )
-    figs.add_argument("--out", default="figs", help="folder for the figures and the atlases they need (default figs)")
+    figs.add_argument(
+        "--out",
+        default="figs",
+        help="folder for the figures and the atlases they need, with the finished chunks of an atlas "
+        "being computed in OUT/atlas_store: a rerun resumes from them (default figs)",
+    )
     figs.add_argument(
         "--resolution",
         choices=["small", "paper"],

@@ -101,7 +101,10 @@ def _load_or(name: str, path: Path, compute, log, note: str):
         return xr.load_dataset(path)
     log(f"{name}: computing ({note}) -> {path}")
     ds = compute()
-    ds.to_netcdf(path)
+    # Written beside the target and renamed: a file at ``path`` is always a whole dataset.
+    part = path.with_name(path.name + ".part")
+    ds.to_netcdf(part)
+    part.replace(path)
     return ds
 
 
@@ -116,9 +119,10 @@ def model_atlases(
 ) -> tuple[dict, dict]:
     """The atlases of ``MODELS`` named in ``names`` (a timing's only where the resolution gives it a grid),
     each from ``atlases[name]`` (a path) or ``out/atlas_<name>.nc`` when there, else computed and saved
-    there, as ``make_figures`` does. Returns ``({name: dataset}, {name: why})``, the second for the
-    timings with no gait to start an atlas from (``post``: every E > 0 is ``flight``), searched again on
-    the next call. ``search``: as ``sweep``'s (False: continuation only, much faster, may miss isolated gaits)."""
+    there, as ``make_figures`` does; an atlas being computed keeps its finished chunks in
+    ``out/atlas_store`` (``sweep``'s ``store``), so a run stopped part-way resumes from them.
+    Returns ``({name: dataset}, {name: why})``, the second for the timings with no gait to start an
+    atlas from (``post``: every E > 0 is ``flight``), searched again on the next call. ``search``: as ``sweep``'s (False: continuation only, much faster, may miss isolated gaits)."""
     from ..analysis.atlas import process_pool, sweep
 
     res, resolution = _resolution(resolution)
@@ -147,6 +151,7 @@ def model_atlases(
                         log=log,
                         executor=pool,
                         search=search,
+                        store=out / "atlas_store",
                     ),
                     log,
                     f"{resolution} resolution",
