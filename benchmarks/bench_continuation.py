@@ -29,7 +29,6 @@ def main():
         from pinning import pin_to_one_core
 
         print(pin_to_one_core())
-    os.environ.setdefault("EQX_ON_ERROR", "nan")
 
     import numpy as np
 

@@ -13,10 +13,7 @@ whole grid.
 """
 
 import argparse
-import os
 import time
-
-os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax
 import jax.numpy as jnp

@@ -14,7 +14,6 @@ Compile times are without the persistent compilation cache.
 """
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ from pinning import pin_to_one_core  # noqa: E402
 PINNED = pin_to_one_core(ARGS.core)
 
 import diffrax
+import equinox._errors
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -98,7 +98,7 @@ def main():
     q_all, p_all = points(max(sizes + [k]))
     print(PINNED)
     print(
-        f"JAX {jax.__version__} on {jax.devices()[0].platform}; EQX_ON_ERROR={os.environ.get('EQX_ON_ERROR', 'raise')}; "
+        f"JAX {jax.__version__} on {jax.devices()[0].platform}; EQX_ON_ERROR={equinox._errors.EQX_ON_ERROR}; "
         f"rtol {RTOL} atol {ATOL}; tc.map_batch: vmap over chunks of 128 (lax.map)"
     )
 

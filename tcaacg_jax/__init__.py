@@ -1,10 +1,18 @@
 """tcaacg_jax: the triggering-controlled ankle-actuated compass gait walker in JAX."""
 
+import os
 from importlib.metadata import version
 
+import equinox._errors
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# Failures are data here (status codes), and a vmapped batch carries failing walkers whose NaNs
+# reach Equinox's and Lineax's runtime checks (``eqx.error_if``): raised, Equinox's default, one
+# failing lane would end its whole batch (a sweep, a find_gait). So those checks give NaNs, unless
+# the environment sets ``EQX_ON_ERROR``. Equinox reads the variable below whenever a check is traced.
+if "EQX_ON_ERROR" not in os.environ:
+    equinox._errors.EQX_ON_ERROR = "nan"
 
 from .analysis.atlas import sweep, to_dataset  # noqa: E402
 from .analysis.attractors import Attractor, attractor, attractors_batch  # noqa: E402

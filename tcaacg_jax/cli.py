@@ -13,18 +13,10 @@ from .model.params import MODES, PUSHOFF_TIMINGS
 
 
 def _configure_process():
-    """The command line's process settings: JAX's persistent compilation cache, Equinox's runtime
-    checks as NaNs, and matplotlib's file-only backend (the library itself never picks one).
-
-    Equinox's checks (``eqx.error_if``) are host callbacks, which that cache cannot hold; as NaNs
-    it can. Equinox reads ``EQX_ON_ERROR`` once, when it is imported, and importing this module
-    has imported it already; so the value goes both into the environment (for worker processes,
-    which import Equinox afresh) and into the module variable Equinox reads whenever a check is
-    traced. A value the user set in the environment wins; Python users of the library, who do not
-    run this, keep Equinox's default."""
-    import equinox._errors
-
-    equinox._errors.EQX_ON_ERROR = os.environ.setdefault("EQX_ON_ERROR", "nan")
+    """The command line's process settings: JAX's persistent compilation cache and matplotlib's
+    file-only backend (the library itself never picks one). Equinox's runtime checks are NaNs in
+    every process that imports ``tcaacg_jax`` (its ``__init__``), so the programs hold no host
+    callbacks, which the persistent cache could not keep."""
     import jax
 
     # In the environment too: the atlas's spawned workers configure the same cache from it.

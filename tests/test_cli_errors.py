@@ -1,6 +1,6 @@
 """Every mistake on the command line exits 2 with one line ``tcaacg: error: FLAG-OR-PATH: ...``,
 before any computation; a result that cannot be written where asked is kept elsewhere; the
-command line's Equinox setting (``EQX_ON_ERROR=nan``) is in effect in its process."""
+command line's and the library's Equinox setting (``EQX_ON_ERROR=nan``) is in effect on import."""
 
 import errno
 import importlib
@@ -214,9 +214,7 @@ def test_a_written_result_replaces_the_old_one_whole(tmp_path):
 
 SCRIPT = """
 import jax, jax.numpy as jnp, equinox as eqx
-from tcaacg_jax import cli
-if {cli}:
-    assert cli.main(["plot", "missing.nc"]) == 2  # runs the command line's set-up, then fails
+import tcaacg_jax
 check = jax.jit(lambda x: eqx.error_if(x, x > 0, "x must be <= 0"))
 try:
     print(float(check(jnp.ones(()))))
@@ -225,15 +223,17 @@ except Exception as err:
 """
 
 
-def test_the_command_line_turns_equinox_checks_into_nans_and_the_library_does_not():
+def test_importing_the_library_turns_equinox_checks_into_nans_unless_the_environment_says():
+    """A failing walker's NaNs reach Lineax's checks inside a vmapped batch; raised, they would end
+    the batch. Importing ``tcaacg_jax`` (after Equinox here) makes them NaNs; ``EQX_ON_ERROR`` wins."""
     env = {k: v for k, v in os.environ.items() if k != "EQX_ON_ERROR"}
     env["JAX_PLATFORMS"] = "cpu"
 
-    def run(with_cli):
-        command = [sys.executable, "-c", SCRIPT.format(cli=with_cli)]
-        done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    def run(**extra):
+        command = [sys.executable, "-c", SCRIPT]
+        done = subprocess.run(command, env={**env, **extra}, capture_output=True, text=True, check=False)
         assert done.returncode == 0, done.stderr
         return done.stdout.split()[-1]
 
-    assert run(True) == "nan"  # the CLI's setting is in effect although equinox was imported first
-    assert run(False) != "nan"  # a Python user keeps equinox's default (raise)
+    assert run() == "nan"
+    assert run(EQX_ON_ERROR="raise").endswith("RuntimeError")  # the check raised

@@ -182,9 +182,9 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     from ..plots.basins import plot_basin_slice, plot_basins
     from .samples import fig3_samples, p_star, paper_numbers, paper_points
 
-    res, resolution = _resolution(resolution)
+    res, res_name = _resolution(resolution)
     out = Path(out)
-    ds, no_gait = model_atlases(out, res, atlases, workers, log)
+    ds, no_gait = model_atlases(out, resolution, atlases, workers, log)
 
     def basins():
         from ..analysis.basins import atlas_basins
@@ -192,7 +192,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         return atlas_basins(ds["k100"], stride=res["basin_stride"], progress=True)
 
     path = Path((atlases or {}).get("basins_k100", out / "atlas_basins_k100.nc"))
-    k100 = _load_or("basins_k100", path, basins, log, f"{resolution} resolution")
+    k100 = _load_or("basins_k100", path, basins, log, f"{res_name} resolution")
     written = []
     samples = fig3_samples(k100)
     _save(plot_atlas(k100, samples), out, "fig3_k100", written)
@@ -218,7 +218,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
     if len(timings) > 1:
         _save(plot_timings(gaits, timings, pstar), out, "fig6_timings", written)
     numbers = {
-        "resolution": resolution,
+        "resolution": res_name,
         "grids": {name: {k: list(v) for k, v in res[name].items()} for name in MODELS if name in res},
         "paper_numbers_k100": {k: v for k, v in paper_numbers(k100).items() if k != "max_stable_r0_by_trig"},
         "points": {name: dict(zip(("r0", "trig", "speed", "mcot"), p)) for name, p in points.items()},
