@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from tcaacg_jax.analysis.store import CHECKSUM, load_chunk, save_chunk, store_key
+from tcaacg_jax.analysis.store import CHECKSUM, STALE_AFTER, load_chunk, remove_stale_temporaries, save_chunk, store_key
 from tcaacg_jax.hybrid.solver import SolverConfig
 
 KEYS = ("status", "q", "speed")
@@ -82,6 +82,17 @@ def test_two_processes_writing_one_chunk_never_corrupt_it(tmp_path, capsys):
         assert p.exitcode == 0
     assert load_chunk(path, KEYS, 64)["q"][0, 0] in (1199.0, 2199.0)
     assert capsys.readouterr().err == "" and os.listdir(tmp_path) == ["c.npz"]
+
+
+def test_a_killed_writers_temporary_file_is_removed_once_stale(tmp_path):
+    save_chunk(tmp_path / "c.npz", chunk())
+    stale, live = tmp_path / ".d.npz.abc.tmp", tmp_path / ".e.npz.def.tmp"
+    stale.write_bytes(b"half a chunk")
+    live.write_bytes(b"being written")
+    old = stale.stat().st_mtime - STALE_AFTER - 1
+    os.utime(stale, (old, old))
+    assert remove_stale_temporaries(tmp_path) == 1
+    assert sorted(os.listdir(tmp_path)) == [live.name, "c.npz"]
 
 
 def test_store_key_covers_the_spec_and_the_solver_settings():

@@ -37,7 +37,7 @@ from ..hybrid.programs import release_if_crowded
 from ..model.params import PARAMETER_FIELDS as FIELDS
 from ..model.params import Params
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
-from .store import load_chunk, save_chunk, store_key
+from .store import load_chunk, remove_stale_temporaries, save_chunk, store_key
 
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
 OUTPUTS = (
@@ -168,6 +168,7 @@ def atlas(
     key = _grid_key(base, axes, seeds, n_iter, chunk_size, workers)
     if store is not None:
         store.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(store)
 
     result = {name: np.zeros(shape + ((3,) if name == "q" else ()), np.float64) for name in OUTPUTS}
     result["status"] = np.full(shape, -1, np.int64)  # -1: not computed yet

@@ -15,6 +15,9 @@ handled here:
 - two processes finishing the same chunk at once: each writes its own temporary file and the
   last rename wins; both versions are complete, so readers never see a mix.
 
+A killed writer's temporary file is never read; ``remove_stale_temporaries`` (called when a
+sweep opens its store) deletes those old enough that no live writer can still own them.
+
 ``store_key`` names a sweep's files by a hash of everything that changes a result: the caller's
 description of the sweep (parameters, grid, seeds, iteration counts) plus the solver settings
 and the versions of this package and of the numerical libraries it runs on.
@@ -65,6 +68,26 @@ def save_chunk(path, out: dict) -> None:
         Path(tmp).unlink(missing_ok=True)
         raise
     _fsync_folder(path.parent)
+
+
+STALE_AFTER = 600.0  # [s]: a chunk is written in well under a second; older temporaries are a killed writer's
+
+
+def remove_stale_temporaries(folder, older_than: float = STALE_AFTER) -> int:
+    """Delete the temporary files of ``save_chunk`` in ``folder`` last modified more than
+    ``older_than`` seconds ago (left by a writer killed before its rename); returns how many.
+    Younger ones may belong to a live writer sharing the store, and stay."""
+    import time
+
+    now, removed = time.time(), 0
+    for tmp in Path(folder).glob(".*.tmp"):
+        try:
+            if now - tmp.stat().st_mtime > older_than:
+                tmp.unlink()
+                removed += 1
+        except FileNotFoundError:  # renamed or removed by its writer meanwhile
+            pass
+    return removed
 
 
 def _fsync_folder(folder: Path) -> None:
