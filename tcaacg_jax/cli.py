@@ -9,6 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .hybrid.files import write_atomically
 from .model.params import MODES, PUSHOFF_TIMINGS
 
 
@@ -220,7 +221,7 @@ def save_output(flag, path, write, note=""):
     CliError says where (``note`` is added to the message, e.g. what else was kept)."""
     target = Path(path)
     try:
-        _write_beside(target, write)
+        write_atomically(target, write)
         return
     except (OSError, RuntimeError) as err:
         first = f"{type(err).__name__}: {err}"
@@ -232,20 +233,6 @@ def save_output(flag, path, write, note=""):
         where = tempfile.gettempdir()
         raise CliError(flag, f"could not write {path} ({first}), nor a copy in {where} ({err}){note}") from None
     raise CliError(flag, f"could not write {path} ({first}); the result is in {name}{note}")
-
-
-def _write_beside(target, write):
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}-", suffix=target.suffix)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        write(name)
-        os.chmod(name, 0o666 & ~umask)  # mkstemp makes it private; the result gets the usual mode
-        os.replace(name, target)
-    except BaseException:
-        Path(name).unlink(missing_ok=True)
-        raise
 
 
 PARAM_FLAGS = {

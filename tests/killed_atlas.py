@@ -40,17 +40,18 @@ def arm(moment: str, n: int) -> None:
         if moment == "saved" and count["save"] == n:
             die()
 
-    def half_savez(f, **arrays):
+    def half_savez(name, **arrays):
         if moment == "write" and count["save"] == n:
             import io
 
             whole = io.BytesIO()
             savez(whole, **arrays)
-            f.write(whole.getvalue()[: len(whole.getvalue()) // 2])
-            f.flush()
-            os.fsync(f.fileno())
+            with open(name, "wb") as f:
+                f.write(whole.getvalue()[: len(whole.getvalue()) // 2])
+                f.flush()
+                os.fsync(f.fileno())
             die()
-        savez(f, **arrays)
+        savez(name, **arrays)
 
     atlas_module.solve_chunk = counting_solve
     atlas_module.save_chunk = counting_save

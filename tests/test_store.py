@@ -6,7 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from tcaacg_jax.analysis.store import CHECKSUM, STALE_AFTER, load_chunk, remove_stale_temporaries, save_chunk, store_key
+from tcaacg_jax.analysis.store import CHECKSUM, load_chunk, save_chunk, store_key
+from tcaacg_jax.hybrid.files import STALE_AFTER, remove_stale_temporaries
 from tcaacg_jax.hybrid.solver import SolverConfig
 
 KEYS = ("status", "q", "speed")

@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from tcaacg_jax.hybrid.files import TEMPORARIES
+
 pytestmark = pytest.mark.slow
 
 HERE = Path(__file__).parent
@@ -74,7 +76,7 @@ def test_killed_atlas_resumes_to_the_uninterrupted_atlas(tmp_path):
     assert code == -signal.SIGKILL
     three = chunk_files(store)
     assert len(changed(two, three)) == 1 and len(three) == 3
-    assert len(list(store.glob(".*.tmp"))) == 1
+    assert len(list(store.glob(TEMPORARIES))) == 1
     assert not (tmp_path / "c.nc").exists()
     # Resumed to the end: only the unfinished chunks are computed.
     code, err = run_atlas(store, tmp_path / "d.nc")

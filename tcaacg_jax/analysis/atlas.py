@@ -33,11 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..hybrid.files import remove_stale_temporaries
 from ..hybrid.programs import release_if_crowded
 from ..model.params import PARAMETER_FIELDS as FIELDS
 from ..model.params import Params
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
-from .store import load_chunk, remove_stale_temporaries, save_chunk, store_key
+from .store import load_chunk, save_chunk, store_key
 
 MIN_SHARE = 16  # fewest points worth a worker's chunk of their own
 OUTPUTS = (

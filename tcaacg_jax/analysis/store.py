@@ -6,8 +6,8 @@ handled here:
 
 - a process killed while writing leaves half a file: ``save_chunk`` writes to a temporary file
   with a unique name in the same folder, flushes and fsyncs it, and only then renames it onto
-  the target with ``os.replace`` (atomic on POSIX and Windows), so the target is either absent,
-  the previous complete version or the new complete version;
+  the target with ``os.replace`` (atomic on POSIX and Windows; ``hybrid.files``), so the target
+  is either absent, the previous complete version or the new complete version;
 - a file truncated or garbled later (disk, copy, user): every file carries the sha256 of its
   arrays, and ``load_chunk`` checks it, the expected keys and the leading length, and returns
   ``None`` (saying so in one line on stderr) so that the caller recomputes the chunk rather
@@ -15,8 +15,8 @@ handled here:
 - two processes finishing the same chunk at once: each writes its own temporary file and the
   last rename wins; both versions are complete, so readers never see a mix.
 
-A killed writer's temporary file is never read; ``remove_stale_temporaries`` (called when a
-sweep opens its store) deletes those old enough that no live writer can still own them.
+A killed writer's temporary file is never read; ``files.remove_stale_temporaries`` (called when
+a sweep opens its store) deletes those old enough that no live writer can still own them.
 
 ``store_key`` names a sweep's files by a hash of everything that changes a result: the caller's
 description of the sweep (parameters, grid, seeds, iteration counts) plus the solver settings
@@ -25,13 +25,13 @@ and the versions of this package and of the numerical libraries it runs on.
 
 import hashlib
 import json
-import os
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from ..hybrid.files import write_atomically
 
 CHECKSUM = "__sha256__"  # the entry of a chunk file that holds the checksum of the others
 
@@ -47,61 +47,12 @@ def checksum(out: dict) -> str:
 
 
 def save_chunk(path, out: dict) -> None:
-    """Write the arrays ``out`` to ``path`` (an ``.npz`` file) atomically, with their checksum.
-
-    The data go to a uniquely named temporary file beside ``path`` (same file system, so the
-    rename is atomic; unique, so concurrent writers of one chunk do not share it), flushed and
-    fsynced before ``os.replace`` puts it in place; the folder is fsynced after, so a crash
-    does not lose the rename. On any error the temporary file is removed and the error raised."""
-    path = Path(path)
+    """Write the arrays ``out`` to ``path`` (an ``.npz`` file) atomically (``files.write_atomically``),
+    with their checksum."""
     arrays = {name: np.asarray(value) for name, value in out.items()}
     if CHECKSUM in arrays:
         raise ValueError(f"{CHECKSUM!r} is reserved for the checksum of a chunk file")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays, **{CHECKSUM: np.asarray(checksum(arrays))})
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_folder(path.parent)
-
-
-STALE_AFTER = 600.0  # [s]: a chunk is written in well under a second; older temporaries are a killed writer's
-
-
-def remove_stale_temporaries(folder, older_than: float = STALE_AFTER) -> int:
-    """Delete the temporary files of ``save_chunk`` in ``folder`` last modified more than
-    ``older_than`` seconds ago (left by a writer killed before its rename); returns how many.
-    Younger ones may belong to a live writer sharing the store, and stay."""
-    import time
-
-    now, removed = time.time(), 0
-    for tmp in Path(folder).glob(".*.tmp"):
-        try:
-            if now - tmp.stat().st_mtime > older_than:
-                tmp.unlink()
-                removed += 1
-        except FileNotFoundError:  # renamed or removed by its writer meanwhile
-            pass
-    return removed
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (a no-op where folders cannot be opened, e.g. Windows)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    write_atomically(path, lambda name: np.savez(name, **arrays, **{CHECKSUM: np.asarray(checksum(arrays))}))
 
 
 def load_chunk(path, keys, n: int) -> dict | None:

@@ -16,6 +16,8 @@ import hashlib
 import os
 from pathlib import Path
 
+from .files import write_atomically
+
 _MAX_MAP_COUNT = Path("/proc/sys/vm/max_map_count")
 
 
@@ -167,7 +169,6 @@ def _export(fn, dynamic_tree, static, leaves, path: Path):
     """Export ``fn`` for inputs like ``leaves`` and save it to ``path`` (atomically);
     returns (call, description)."""
     import pickle
-    import tempfile
 
     import equinox as eqx
     import jax
@@ -184,14 +185,7 @@ def _export(fn, dynamic_tree, static, leaves, path: Path):
     exported = jax.export.export(jax.jit(flat))(*avals)
     blob = pickle.dumps((exported.serialize(), described["out"]))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomically(path, lambda name: Path(name).write_bytes(blob))
     return jax.jit(exported.call), described["out"]
 
 

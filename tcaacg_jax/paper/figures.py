@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..hybrid.files import write_atomically
+
 RESOLUTIONS = {
     "small": {
         "k100": {"r0": (0.0, 0.16, 33), "trig": (-0.6, 0.3, 19)},
@@ -101,10 +103,7 @@ def _load_or(name: str, path: Path, compute, log, note: str):
         return xr.load_dataset(path)
     log(f"{name}: computing ({note}) -> {path}")
     ds = compute()
-    # Written beside the target and renamed: a file at ``path`` is always a whole dataset.
-    part = path.with_name(path.name + ".part")
-    ds.to_netcdf(part)
-    part.replace(path)
+    write_atomically(path, ds.to_netcdf)  # a file at ``path`` is always a whole dataset
     return ds
 
 
