@@ -27,13 +27,18 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
     for every later step and the state stays at the last good one. Differentiable in forward and
     reverse mode with any ``config`` (each step is ``poincare.step_forward``)."""
     advance = step_forward(map_step, config)
+    q0 = jnp.asarray(q0, jnp.float64)
 
-    def one(q, _):
-        q_next, info = advance(q, params)
-        return q_next, (q_next, info)
+    def one(carry, _):
+        q, failed, last = carry
+        # Once failed, a step repeats the failing one (same state, same record) without
+        # integrating it again; under vmap both branches run, and the cheap one costs nothing.
+        q_next, info = jax.lax.cond(failed, lambda: (q, last), lambda: advance(q, params))
+        return (q_next, info.status != Status.OK, info), (q_next, info)
 
-    _, (qs, infos) = jax.lax.scan(one, jnp.asarray(q0, jnp.float64), length=n_steps)
-    return jnp.concatenate([jnp.asarray(q0, jnp.float64)[None], qs]), infos
+    blank = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(advance, q0, params)[1])
+    _, (qs, infos) = jax.lax.scan(one, (q0, jnp.asarray(False), blank), length=n_steps)
+    return jnp.concatenate([q0[None], qs]), infos
 
 
 @saved
