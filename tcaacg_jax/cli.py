@@ -582,6 +582,7 @@ def _figures(args):
         {k: v for k, v in given.items() if v},
         workers=args.workers,
         log=lambda line: print(line, file=sys.stderr),
+        search=not args.no_search,
     )
     print(json.dumps(numbers, indent=2))
     return 0
@@ -851,6 +852,12 @@ def build_parser():
         figs.add_argument(f"--atlas-{name}", default=None, metavar="FILE.nc", help=f"reuse this saved {name} atlas")
     figs.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="processes per atlas (default: one per core)"
+    )
+    figs.add_argument(
+        "--no-search",
+        action="store_true",
+        help="atlases by continuation only, as 'tcaacg atlas --no-search' (much faster at the paper's "
+        "resolution; kept as OUT/atlas_NAME.no-search.nc)",
     )
     figs.set_defaults(run=_figures)
 

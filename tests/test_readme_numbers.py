@@ -2,14 +2,15 @@
 wrote: ``docs/numbers_paper.json`` is the ``numbers.json`` of ``tcaacg figures --resolution
 paper`` (the command under "Basins of attraction"), and each claim below is looked up in the
 README at the precision the README prints it. Editing a number in one place and not the other
-fails here; so does a re-run whose numbers.json changes a quoted figure.
-
-The committed file is from the run that made the README's figures, before numbers.json held
-the Fig. 6 table, the atlases' breakdowns and the basin lengths; those README numbers are
-pinned once that run is made again (hours on 2 cores)."""
+fails here; so does a re-run whose numbers.json changes a quoted figure."""
 
 import json
 from pathlib import Path
+
+import pytest
+
+from tcaacg_jax.analysis.atlas import breakdown_line
+from tcaacg_jax.paper.figures import FIG6_SPEEDS, PAPER_MODELS
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -64,3 +65,29 @@ def test_k300_against_the_impulsive_pushoff():
     low, high = versus["speeds"]
     assert versus["cheaper_fraction"] == versus["faster_fraction"] == 0.0  # "0 % of either range"
     quoted(f"k = 300 at every speed both reach ({low:.2f}–{high:.2f} m/s) and faster at every cost (0 % of either")
+
+
+@pytest.mark.parametrize("name", ["k100", "k300", "impulsive"])
+def test_what_each_atlas_holds_by_period_and_failure(name):
+    quoted(f"`{breakdown_line(NUMBERS['breakdown'][name])}`")
+
+
+def test_the_fig6_table_of_the_cheapest_gait_at_each_least_speed():
+    table = NUMBERS["cheapest_mcot_at_speed"]
+    for v in FIG6_SPEEDS:
+        row = table[f"{v:g}"]
+        quoted("| " + " | ".join([f"{v:g}"] + [f"{row[n]:.4f}" for n in PAPER_MODELS]) + " |")
+
+
+def test_k300_against_k100():
+    versus = NUMBERS["k300_vs_k100"]
+    cheaper, faster = (f"{100 * versus[k]:.0f} %" for k in ("cheaper_fraction", "faster_fraction"))
+    quoted(f"cheaper over {cheaper} of the common speed range, faster over {faster} of the common cost range")
+
+
+def test_the_basin_lengths():
+    basins = NUMBERS["basins"]
+    for which in ("median", "largest"):
+        quoted(f"{which} " + ", ".join(f"{x:.2f}" for x in basins[which]))
+    for name in ("p2", "p*"):
+        quoted(f"| {', '.join(f'{x:.2f}' for x in basins['at'][name])} |")

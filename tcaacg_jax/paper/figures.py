@@ -94,6 +94,12 @@ def _resolution(resolution) -> tuple[dict, str]:
     raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)} or a dict like them, got {resolution!r}")
 
 
+def dataset_file(out: Path, name: str, search: bool = True) -> Path:
+    """Where ``make_figures`` keeps the dataset ``name`` (``atlas_<name>.nc``; ``.no-search.nc``
+    for an atlas by continuation alone, so that a run with the search never reuses one)."""
+    return Path(out) / f"atlas_{name}{'' if search else '.no-search'}.nc"
+
+
 def _load_or(name: str, path: Path, compute, log, note: str):
     """The dataset ``name`` saved at ``path``, else ``compute()``, saved there."""
     import xarray as xr
@@ -117,11 +123,12 @@ def model_atlases(
     search: bool = True,
 ) -> tuple[dict, dict]:
     """The atlases of ``MODELS`` named in ``names`` (a timing's only where the resolution gives it a grid),
-    each from ``atlases[name]`` (a path) or ``out/atlas_<name>.nc`` when there, else computed and saved
-    there, as ``make_figures`` does; an atlas being computed keeps its finished chunks in
+    each from ``atlases[name]`` (a path) or ``dataset_file(out, name, search)`` when there, else computed
+    and saved there, as ``make_figures`` does; an atlas being computed keeps its finished chunks in
     ``out/atlas_store`` (``sweep``'s ``store``), so a run stopped part-way resumes from them.
     Returns ``({name: dataset}, {name: why})``, the second for the timings with no gait to start an
-    atlas from (``post``: every E > 0 is ``flight``), searched again on the next call. ``search``: as ``sweep``'s (False: continuation only, much faster, may miss isolated gaits)."""
+    atlas from (``post``: every E > 0 is ``flight``), searched again on the next call. ``search``: as
+    ``sweep``'s (False: continuation only, much faster, may miss isolated gaits)."""
     from ..analysis.atlas import process_pool, sweep
 
     res, resolution = _resolution(resolution)
@@ -140,7 +147,7 @@ def model_atlases(
             try:
                 ds[name] = _load_or(
                     name,
-                    given.get(name, out / f"atlas_{name}.nc"),
+                    given.get(name, dataset_file(out, name, search)),
                     lambda: sweep(
                         axes,
                         fixed,
@@ -166,13 +173,16 @@ def model_atlases(
     return ds, no_gait
 
 
-def make_figures(out, resolution: str = "small", atlases: dict | None = None, workers: int = 1, log=print) -> dict:
+def make_figures(
+    out, resolution: str = "small", atlases: dict | None = None, workers: int = 1, log=print, search: bool = True
+) -> dict:
     """Write Figs. 3-6 and ``numbers.json`` into the folder ``out`` (created if needed).
 
     ``resolution``: a key of ``RESOLUTIONS``, or a dict of the same form. ``atlases``: ``{name: path}`` of saved atlases to
     use (names ``k100``, ``k300``, ``impulsive``, ``basins_k100`` and the other timings' ``impulsive_post``,
     ``impulsive_post_pinned``, ``impulsive_simultaneous``), else ``out/atlas_<name>.nc`` is used when present and
-    computed and saved when not (``model_atlases``). ``workers``: processes per atlas.
+    computed and saved when not (``model_atlases``). ``workers``: processes per atlas. ``search``: as
+    ``sweep``'s; False (continuation only) saves its atlases as ``atlas_<name>.no-search.nc``.
     Returns ``numbers.json``'s content."""
     from ..analysis.atlas import breakdown, point_params
     from ..analysis.basins import VARIABLES, basin_slice
@@ -183,14 +193,14 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
 
     res, res_name = _resolution(resolution)
     out = Path(out)
-    ds, no_gait = model_atlases(out, resolution, atlases, workers, log)
+    ds, no_gait = model_atlases(out, resolution, atlases, workers, log, search=search)
 
     def basins():
         from ..analysis.basins import atlas_basins
 
         return atlas_basins(ds["k100"], stride=res["basin_stride"], progress=True)
 
-    path = Path((atlases or {}).get("basins_k100", out / "atlas_basins_k100.nc"))
+    path = Path((atlases or {}).get("basins_k100", dataset_file(out, "basins_k100", search)))
     k100 = _load_or("basins_k100", path, basins, log, f"{res_name} resolution")
     written = []
     samples = fig3_samples(k100)
@@ -218,6 +228,7 @@ def make_figures(out, resolution: str = "small", atlases: dict | None = None, wo
         _save(plot_timings(gaits, timings, pstar), out, "fig6_timings", written)
     numbers = {
         "resolution": res_name,
+        "search": search,
         "grids": {name: {k: list(v) for k, v in res[name].items()} for name in MODELS if name in res},
         "paper_numbers_k100": {k: v for k, v in paper_numbers(k100).items() if k != "max_stable_r0_by_trig"},
         "points": {name: dict(zip(("r0", "trig", "speed", "mcot"), p)) for name, p in points.items()},
