@@ -5,7 +5,7 @@ starts (r0 = 0.13, trig = -0.19). The gait it returns is checked by the Poincare
 (G(q) = q), against the fixed point known from elsewhere (README; continuation in r0), and by a
 walk from a perturbed start that comes back to it.
 
-Slow: the 150-step walk, the vmapped walks of the 343 coarse starts and Newton compile for
+Slow (the searches; the unpowered walkers are answered at once): the 150-step walk, the vmapped walks of the 343 coarse starts and Newton compile for
 about 1.5 min on 2 cores, the batched Newton of the last stage for another 40 s."""
 
 import jax.numpy as jnp
@@ -64,3 +64,21 @@ def test_newton_from_the_coarse_starts_finds_a_gait_no_walk_settles_to():
     assert_fixed_point_of_the_map(q, p)
     np.testing.assert_allclose(q, q_star, rtol=0, atol=1e-8)
     assert_returns_after_a_nudge(q, p, np.array([1e-4, 0.0, 1e-3]))
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        tc.Params(k=100.0, r0=0.0, trig=-0.3),
+        tc.Params(mode="impulsive", energy=0.0),
+        tc.Params(mode="passive", b=1.0, slope=0.0),
+        tc.Params(mode="passive", b=1.0, slope=-0.01),
+    ],
+    ids=["spring r0 0", "impulsive E 0", "passive level", "passive uphill"],
+)
+def test_a_walker_nothing_powers_has_no_gait(params):
+    # Heel strike loses energy at every step of nonzero length and nothing puts it back, so
+    # there is no gait; the search (at r0 = 0 it converged towards standing still: 0.75 mm steps,
+    # |lambda| 0.999997) is not run.
+    gait = tc.find_gait(params)
+    assert gait.status == "no_gait" and gait.search.startswith("nothing powers the walker")

@@ -300,7 +300,14 @@ def find_gait(
     refine its orbit with Newton. Otherwise walk from each of ``grid^3`` coarse starts at once
     (one vmapped batch) and refine the first settled orbit of the shortest period. If no walk
     settles, Newton from the starts that kept walking finds period-1 fixed points; a stable one
-    is returned, otherwise ``status = "no_gait"``."""
+    is returned, otherwise ``status = "no_gait"``.
+
+    A walker with no energy put in (``energy_per_step`` 0) and no downhill slope has no gait, and
+    none is searched: over a periodic step the heel strike's loss, positive for any step of
+    nonzero length, must equal the work put in, so the only periodic motion is standing still
+    (Newton can converge towards it: steps of 1 mm at 1 mm/s, |lambda| within 1e-5 of 1)."""
+    if float(params.energy_per_step) <= 0 and float(params.slope) <= 0:
+        return Gait(status="no_gait", search="nothing powers the walker (no energy put in, no downhill slope)")
     q0 = default_start(params) if q0 is None else np.asarray(q0, np.float64)
     qs, infos = simulate(jnp.asarray(q0), params, n_steps, config)
     qs = np.asarray(qs)
