@@ -35,13 +35,6 @@ def test_the_run_is_the_paper_resolution():
     assert NUMBERS["grids"]["k100"] == {"r0": [0.0, 0.16, 161], "trig": [-0.6, 0.3, 91]}
 
 
-def test_the_stable_gait_counts():
-    counts = NUMBERS["stable_gaits"]
-    quoted(f"{counts['k100']:,} have a stable gait")
-    quoted(f"{counts['k300']:,}\nstable")
-    quoted(f"{counts['impulsive']} of 129 walk")
-
-
 def test_the_paper_numbers_table():
     n = NUMBERS["paper_numbers_k100"]
     quoted(f"| r0 above which the spring extends in single support | 0.078 m | {n['extension_r0']:.3f} m |")
@@ -83,6 +76,16 @@ def test_k300_against_k100():
     versus = NUMBERS["k300_vs_k100"]
     cheaper, faster = (f"{100 * versus[k]:.0f} %" for k in ("cheaper_fraction", "faster_fraction"))
     quoted(f"cheaper over {cheaper} of the common speed range, faster over {faster} of the common cost range")
+    low, high = versus["speeds"]
+    quoted(f"the common speeds are {low:.2f}–{high:.2f} m/s, and k = 100 is cheaper only at some below")
+    last_k100_cheaper = versus["cheaper_speeds"][-1][0]  # k = 300 is cheaper from there to the top
+    quoted(f"below {last_k100_cheaper:.2f} m/s")
+
+
+def test_the_impulsive_pushoff_top_speed_and_energy_balance():
+    pre = NUMBERS["fronts_by_timing"]["impulsive"]
+    quoted(f"and it reaches {pre['speed'][1]:.2f} m/s")
+    quoted(f"balance E against the impact loss to {pre['balance']:.1e} relative".replace("e-0", "e-"))
 
 
 def test_the_basin_lengths():
@@ -91,3 +94,28 @@ def test_the_basin_lengths():
         quoted(f"{which} " + ", ".join(f"{x:.2f}" for x in basins[which]))
     for name in ("p2", "p*"):
         quoted(f"| {', '.join(f'{x:.2f}' for x in basins['at'][name])} |")
+    ratios = [a / b for a, b in zip(basins["at"]["p*"], basins["at"]["p2"])]
+    points = {**NUMBERS["points"], "p*": NUMBERS["p_star"]}
+    speed, mcot = (points["p*"][k] / points["p2"][k] - 1 for k in ("speed", "mcot"))
+    quoted(
+        f"its basin is {min(ratios):.1f}–{max(ratios):.1f}× p2's along every coordinate for "
+        f"{-100 * speed:.0f} % less speed and\n{100 * mcot:.0f} % more mCoT"
+    )
+
+
+def timing_row(name: str) -> str:
+    """The README's row for one impulsive timing in the paper-resolution table of issue 15."""
+    t = NUMBERS["fronts_by_timing"][name]
+    versus = t["k300"]
+    runs = ", ".join(f"{a:.2f}–{b:.2f}" for a, b in versus["cheaper_speeds"])
+    cheaper = f"{100 * versus['cheaper_fraction']:.0f} %" + (f" ({runs} m/s)" if runs else "")
+    low, high = t["speed"]
+    return (
+        f"| {t['timing']} | {t['stable_gaits']} | {low:.2f}–{high:.2f} m/s | {cheaper} | "
+        f"{100 * versus['faster_fraction']:.0f} % | {versus['claim']} | {t['k100']['claim']} |"
+    )
+
+
+@pytest.mark.parametrize("name", ["impulsive", "impulsive_post_pinned", "impulsive_simultaneous"])
+def test_the_paper_resolution_table_of_pushoff_timings(name):
+    quoted(timing_row(name))
