@@ -39,8 +39,9 @@ def run_atlas(store: Path, out: Path, moment="none", n=0):
 
 
 def chunk_files(store: Path) -> dict:
-    """{name: (inode, mtime_ns)} of the finished chunk files: a rewritten chunk is a new inode."""
-    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("*.npz")}
+    """{name: (inode, mtime_ns)} of the finished chunk files (not the temporaries, hidden files that
+    end in .npz too): a rewritten chunk is a new inode."""
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("*.npz") if not p.name.startswith(".")}
 
 
 def changed(before: dict, after: dict) -> set:
