@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
+from tcaacg_jax.analysis import optimisation
 from tcaacg_jax.analysis.optimisation import OptimiseSettings, OptStatus, evaluate, optimise, walks
 from tcaacg_jax.cli import main
 
@@ -245,3 +246,14 @@ def test_invalid_problems_are_refused_before_any_evaluation(capsys):
         optimise(walker(-0.25), P2_Q, "speed", CAP, ("r0",), bounds={"r0": (-0.1, 0.2)})
     with pytest.raises(ValueError, match="objective"):
         optimise(walker(-0.25), P2_Q, "cost", CAP)
+
+
+@pytest.mark.slow
+def test_a_kkt_point_where_the_gait_is_not_smooth_ends_as_not_smooth(monkeypatch):
+    # The smoothness flag is forced off here (``gait_metrics`` flagging a real kink is tested in
+    # test_sensitivity.py): the fastest gait at r0 = 0.11 is the same KKT point as ever (trig
+    # -0.2461, README), now reported as not_smooth, its one-sided gradient not to be trusted.
+    monkeypatch.setattr(optimisation, "_is_smooth", lambda ev, mu_hat: np.zeros(len(mu_hat), bool))
+    res = optimise(walker(POOR_TRIG), POOR_Q, "speed", np.inf, ("trig",))
+    assert res.status[0] == OptStatus.NOT_SMOOTH and res.as_dicts()[0]["status"] == "not_smooth"
+    assert walks_at_optimum(res) and float(res.theta[0, 0]) == pytest.approx(-0.2461, abs=1e-3)
