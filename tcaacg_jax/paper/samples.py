@@ -27,10 +27,12 @@ def fig3_samples(ds, tries: int = 12) -> list:
     (c) pushoff in single support at the trigger instant (F_p > F_i already);
     (d) not triggered in single support (R1).
 
-    Each is the stable period-1 gait of its kind nearest the middle of its region; (a) and (c)
-    both lie in R3 and are told apart by the strides of up to ``tries`` gaits spread over it. Returns
-    ``[(label, x, y, Stride)]`` for the kinds the atlas has, x and y the values of its two
-    swept coordinates (in dimension order)."""
+    (b) and (d): the stable period-1 gait of the kind nearest the middle of its region (the first
+    of its ``tries`` most central gaits whose stride walks). (a) and (c) both lie in R3 and are
+    told apart only by their strides: up to ``tries`` R3 gaits, taken in order of centrality at
+    a stride that spreads them over the region, are drawn, and the first of each kind is kept.
+    Returns ``[(label, x, y, Stride)]`` for the kinds the atlas has, x and y the values of its
+    two swept coordinates (in dimension order)."""
     from ..hybrid.trajectory import stride
 
     dims = ds["status"].dims
