@@ -1,7 +1,11 @@
 """Compiled programs (``hybrid/programs.py``): the mapping count is read, and compiled programs
 are released past the bound, not before; a ``saved`` program is loaded by a new process without
 tracing, equals the function it saves, is keyed by every static input and shape, runs as itself
-under transformations, and is exported again when its file is damaged."""
+under transformations, and is exported again when its file is damaged; programs unused for
+30 days and killed writers' temporaries are deleted."""
+
+import os
+import time
 
 import equinox as eqx
 import jax
@@ -103,3 +107,31 @@ def test_without_a_persistent_cache_nothing_is_saved(tmp_path, monkeypatch):
     TRACES.clear()
     _stepped(jnp.array([1.0, 2.0]), tc.Params(k=3.0), 2)
     assert TRACES and programs._SAVED == {}
+
+
+def test_unused_programs_and_stale_temporaries_are_deleted_once_per_process(tmp_path, monkeypatch):
+    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
+    monkeypatch.setattr(programs, "_SAVED", {})
+    monkeypatch.setattr(programs, "_TIDIED", set())
+    p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
+    _stepped(q, p, 2)  # a program in use
+    (used,) = tmp_path.glob("*.program")
+    month, days = time.time() - 31 * 86400, time.time() - 10 * 86400
+    os.utime(used, (days, days))  # last loaded 10 days ago; loaded again below
+    old, recent = tmp_path / "_other-old.program", tmp_path / "_other-recent.program"
+    temporary = tmp_path / "._other-x.program.abc.tmp.program"
+    for path in (old, recent, temporary):
+        path.write_bytes(b"x")
+    os.utime(old, (month, month))
+    os.utime(temporary, (time.time() - 3600,) * 2)
+    programs._SAVED.clear()
+    programs._TIDIED.clear()
+    TRACES.clear()
+    _stepped(q, p, 2)
+    assert TRACES == []  # loaded, not exported again
+    assert not old.exists() and not temporary.exists() and recent.exists()
+    assert used.exists() and time.time() - used.stat().st_mtime < 60
+    old.write_bytes(b"x")
+    os.utime(old, (month, month))
+    _stepped(q, p, 3)  # the same process: not tidied again
+    assert old.exists()

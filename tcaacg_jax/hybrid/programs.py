@@ -14,9 +14,12 @@ memory is no such bound: it hardly falls when programs are dropped (the allocato
 import functools
 import hashlib
 import os
+import time
 from pathlib import Path
 
-from .files import write_atomically
+from .files import remove_stale_temporaries, write_atomically
+
+UNUSED_AFTER = 30 * 86400.0  # [s]: a saved program not loaded for this long is deleted (see ``saved``)
 
 _MAX_MAP_COUNT = Path("/proc/sys/vm/max_map_count")
 
@@ -195,7 +198,27 @@ def _load(path: Path):
     import jax
 
     blob, description = pickle.loads(path.read_bytes())
+    os.utime(path)  # its modification time says when it was last used (``_tidy``)
     return jax.jit(jax.export.deserialize(bytearray(blob)).call), description
+
+
+_TIDIED: set = set()  # the folders ``_tidy`` has seen in this process
+
+
+def _tidy(folder: Path) -> None:
+    """Once per process and folder: delete the temporaries of killed writers and the saved
+    programs not used for ``UNUSED_AFTER`` (every change of the package's source or of JAX
+    keys new ones, so the old would otherwise pile up)."""
+    if folder in _TIDIED or not folder.is_dir():
+        return
+    _TIDIED.add(folder)
+    remove_stale_temporaries(folder)
+    for path in folder.glob("*.program"):
+        try:
+            if time.time() - path.stat().st_mtime > UNUSED_AFTER:
+                path.unlink()
+        except FileNotFoundError:  # removed by another process meanwhile
+            pass
 
 
 def saved(fn):
@@ -207,7 +230,9 @@ def saved(fn):
     itself. A program that cannot be exported (one with host callbacks, as Equinox's runtime
     checks are unless ``EQX_ON_ERROR=nan``) or saved also runs as itself. The key covers the
     function, every static input, the input shapes and dtypes, the versions of JAX and of this
-    package's source (a hash of its files), the backend and the precision."""
+    package's source (a hash of its files), the backend and the precision. Programs not loaded
+    for ``UNUSED_AFTER`` (30 days) are deleted, with the temporaries of killed writers, when a
+    process first uses the folder."""
     import inspect
 
     signature = inspect.signature(fn)
@@ -221,6 +246,7 @@ def saved(fn):
         folder = _folder()
         if folder is None:
             return fn(*args, **kwargs)
+        _tidy(folder)
         bound = signature.bind(*args, **kwargs)
         bound.apply_defaults()
         dynamic, static = eqx.partition((bound.args, bound.kwargs), eqx.is_array)
