@@ -49,6 +49,23 @@ def test_attractor_recovers_the_p2_gait(p2, p2_gait):
     assert int(a.pushoff_class) == tc.PushoffClass.EXT
 
 
+@pytest.mark.slow  # the attractor search compiled by the test above
+def test_a_walk_that_settles_slowly_walks_on_to_its_period_two_gait():
+    # In the period-doubling band at r0 = 0.067 Newton's period-1 point is a saddle (|lambda|
+    # 1.03) and the stable period-2 gait (|lambda| 0.885) attracts slowly: the walks from
+    # either side of the saddle have not settled to 1e-4 within 120 steps (the paper-grid
+    # atlas left such points aperiodic), and settle when they walk on from where they stopped.
+    p = tc.Params(k=100.0, r0=0.067, trig=-0.54)
+    q0 = jnp.array([0.81048457, 0.40979886, 0.61962846])  # where the atlas's walk stopped
+    saddle = tc.fixed_point(q0, p)
+    assert bool(saddle.converged) and float(saddle.max_abs_eig) == pytest.approx(1.028, abs=1e-3)
+    a = tc.attractor(q0, p)
+    assert int(a.status) == tc.Status.OK and int(a.period) == 2
+    assert float(a.max_abs_eig) == pytest.approx(0.885, abs=1e-3)
+    q2, _ = tc.return_map(a.q, p, 2)
+    assert float(jnp.max(jnp.abs(q2 - a.q))) <= 1e-9
+
+
 @pytest.mark.slow  # each compiles an attractor search of its own: minutes
 def test_period_two_orbit_is_a_fixed_point_of_G2_not_G(garcia_branch):
     p = garcia_at(0.016)

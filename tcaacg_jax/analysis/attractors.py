@@ -5,7 +5,8 @@ period the walk settles to, and measure that gait. Here every step of that is a 
 JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points at once:
 
 1. walk ``n_iter`` steps, from both sides of Newton's period-1 fixed point near the start
-   (see ``attractor``);
+   (see ``attractor``), and once more from where a walk stopped that still walks but has not
+   settled;
 2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
    for the last P states;
 3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P orbit
@@ -104,25 +105,42 @@ def attractor(
     Newton's period-1 fixed point from ``q0`` (when it converges, else ``q0``) is therefore
     left along its least stable eigenvector both ways (1e-4): from a saddle one side leads to
     the stable gait, the other usually to a fall. The first of the two walks that settles is
-    returned (a stable one first). Jitted: called eagerly, its loops would compile at every call."""
+    returned (a stable one first); where neither has settled after ``n_iter`` steps but both
+    walk, they go on for up to ``n_iter`` more. Jitted: called eagerly, its loops would compile at every call."""
     q0 = jnp.asarray(q0, jnp.float64)
     newton = fixed_point(q0, params, 1, config, tol=tol, max_iter=newton_iter)
     return _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config)
 
 
 def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
-    """The two walks of ``attractor`` from either side of Newton's point ``newton``."""
-    centre = jnp.where(newton.converged, newton.q, q0)
-    jac = jax.jacfwd(lambda q: step(q, params, config)[0])(centre)
-    values, vectors = jnp.linalg.eig(jac)
-    v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
-    v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
-    starts = jnp.stack([centre + 1e-4 * v, centre - 1e-4 * v])
-    both = jax.vmap(lambda s: _settle(s, params, n_iter, detect_tol, tol, newton_steps, config))(starts)
-    ok = both.status == Status.OK
-    stable = ok & (both.max_abs_eig < 1)
-    pick = jnp.where(stable[0], 0, jnp.where(stable[1], 1, jnp.where(ok[0], 0, jnp.where(ok[1], 1, 0))))
-    return jax.tree_util.tree_map(lambda x: x[pick], both)
+    """The two walks of ``attractor`` from either side of Newton's point ``newton``; where
+    neither settles within ``n_iter`` steps but both still walk (``APERIODIC``: near a period
+    doubling |lambda| is close to 1 and a walk settles slowly), the two walks once more, from
+    where the one reported stopped. Its code stays ``APERIODIC`` unless those find a gait."""
+
+    def walks(centre):
+        jac = jax.jacfwd(lambda q: step(q, params, config)[0])(centre)
+        values, vectors = jnp.linalg.eig(jac)
+        v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
+        v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
+        starts = jnp.stack([centre + 1e-4 * v, centre - 1e-4 * v])
+        both = jax.vmap(lambda s: _settle(s, params, n_iter, detect_tol, tol, newton_steps, config))(starts)
+        ok = both.status == Status.OK
+        stable = ok & (both.max_abs_eig < 1)
+        pick = jnp.where(stable[0], 0, jnp.where(stable[1], 1, jnp.where(ok[0], 0, jnp.where(ok[1], 1, 0))))
+        return jax.tree_util.tree_map(lambda x: x[pick], both)
+
+    def walk_on(carry):
+        rounds, found = carry
+        again = walks(jnp.where(rounds == 0, jnp.where(newton.converged, newton.q, q0), found.q))
+        take = (rounds == 0) | (again.status == Status.OK)
+        return rounds + 1, jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), again, found)
+
+    # One copy of the walks in the compiled program; under vmap the loop runs a second round
+    # only for a batch that holds an unsettled walker.
+    blank = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(walks, q0))
+    unsettled = lambda carry: (carry[0] == 0) | ((carry[0] < 2) & (carry[1].status == Status.APERIODIC))  # noqa: E731
+    return jax.lax.while_loop(unsettled, walk_on, (0, blank))[1]
 
 
 def _stable_period_one(newton, params, config) -> Attractor:
