@@ -112,11 +112,12 @@ def attractor(
     return _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config)
 
 
-def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
+def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config, rounds: int = 2) -> Attractor:
     """The two walks of ``attractor`` from either side of Newton's point ``newton``; where
     neither settles within ``n_iter`` steps but both still walk (``APERIODIC``: near a period
-    doubling |lambda| is close to 1 and a walk settles slowly), the two walks once more, from
-    where the one reported stopped. Its code stays ``APERIODIC`` unless those find a gait."""
+    doubling |lambda| is close to 1 and a walk settles slowly), the two walks again, from where
+    the one reported stopped, up to ``rounds`` rounds in all. The code stays ``APERIODIC``
+    unless a later round finds a gait."""
 
     def walks(centre):
         jac = jax.jacfwd(lambda q: step(q, params, config)[0])(centre)
@@ -139,7 +140,7 @@ def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config) ->
     # One copy of the walks in the compiled program; under vmap the loop runs a second round
     # only for a batch that holds an unsettled walker.
     blank = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(walks, q0))
-    unsettled = lambda carry: (carry[0] == 0) | ((carry[0] < 2) & (carry[1].status == Status.APERIODIC))  # noqa: E731
+    unsettled = lambda carry: (carry[0] == 0) | ((carry[0] < rounds) & (carry[1].status == Status.APERIODIC))  # noqa: E731
     return jax.lax.while_loop(unsettled, walk_on, (0, blank))[1]
 
 
@@ -229,7 +230,10 @@ def _newton_batch(qs, params, config, tol, newton_iter):
 @saved
 @eqx.filter_jit
 def _leave_batch(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config):
-    return jax.vmap(lambda n, q, p: _leave(n, q, p, n_iter, detect_tol, tol, newton_steps, config))(newton, qs, params)
+    """One round of ``_leave``'s walks per walker (``attractors_batch`` runs the second)."""
+    return jax.vmap(lambda n, q, p: _leave(n, q, p, n_iter, detect_tol, tol, newton_steps, config, rounds=1))(
+        newton, qs, params
+    )
 
 
 def attractors_batch(
@@ -250,8 +254,10 @@ def attractors_batch(
     first Newton for period 1; where it gives a stable gait, that is the attractor. The rest
     (unstable or no fixed point, falls, period > 1) walk, ordered by Newton's residual so that
     walkers likely to fall share a block: once every walker of a block has failed, its walks
-    stop. Both stages run in vmapped blocks of ``sub_batch`` points (the last one padded), so
-    two compiled programs serve every batch size."""
+    stop. Those that still walk but have not settled walk on from where they stopped (the second
+    round of ``attractor``'s walks), gathered into blocks of their own. Every stage runs in
+    vmapped blocks of ``sub_batch`` points (the last one padded), so two compiled programs serve
+    every batch size."""
     qs = jnp.asarray(qs, jnp.float64)
 
     def store(result, block, out):
@@ -268,21 +274,21 @@ def attractors_batch(
         store(result, block, first)
         for name in type(n).__dataclass_fields__:
             getattr(newton, name)[block] = np.asarray(getattr(n, name))[: len(block)]
+
+    def leave(rows, newton, starts, only_ok=False):
+        for block, padded in blocks(rows, sub_batch):
+            take = _rows(padded)
+            args = (jax.tree_util.tree_map(take, newton), starts[padded], jax.tree_util.tree_map(take, params))
+            out = _leave_batch(*args, n_iter, detect_tol, tol, newton_steps, config)
+            keep = np.asarray(out.status)[: len(block)] == Status.OK if only_ok else np.ones(len(block), bool)
+            store(result, block[keep], jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(block)][keep], out))
+
     rest = np.flatnonzero(result.status != Status.OK)
-    rest = rest[np.argsort(newton.residual[rest], kind="stable")]
-    for block, padded in blocks(rest, sub_batch):
-        take = _rows(padded)
-        out = _leave_batch(
-            jax.tree_util.tree_map(take, newton),
-            qs[padded],
-            jax.tree_util.tree_map(take, params),
-            n_iter,
-            detect_tol,
-            tol,
-            newton_steps,
-            config,
-        )
-        store(result, block, out)
+    leave(rest[np.argsort(newton.residual[rest], kind="stable")], newton, np.asarray(qs))
+    # ``_leave``'s second round, gathered into blocks of its own so that no walker that settled
+    # waits for those that did not: from where they stopped, no Newton point to leave.
+    again = rest[result.status[rest] == Status.APERIODIC]
+    leave(again, eqx.tree_at(lambda n: n.converged, newton, np.zeros_like(newton.converged)), result.q, only_ok=True)
     return jax.tree_util.tree_map(jnp.asarray, result)
 
 
