@@ -44,13 +44,19 @@ def remove_stale_temporaries(folder, older_than: float = STALE_AFTER) -> int:
     """Delete the temporary files of ``write_atomically`` in ``folder`` last modified more than
     ``older_than`` seconds ago (left by a writer killed before its rename); returns how many.
     Younger ones may belong to a live writer sharing the folder, and stay."""
+    return remove_older(folder, TEMPORARIES, older_than)
+
+
+def remove_older(folder, pattern: str, older_than: float) -> int:
+    """Delete the files of ``folder`` matching the glob ``pattern`` last modified more than
+    ``older_than`` seconds ago; returns how many."""
     now, removed = time.time(), 0
-    for tmp in Path(folder).glob(TEMPORARIES):
+    for path in Path(folder).glob(pattern):
         try:
-            if now - tmp.stat().st_mtime > older_than:
-                tmp.unlink()
+            if now - path.stat().st_mtime > older_than:
+                path.unlink()
                 removed += 1
-        except FileNotFoundError:  # renamed or removed by its writer meanwhile
+        except FileNotFoundError:  # renamed or removed by another process meanwhile
             pass
     return removed
 

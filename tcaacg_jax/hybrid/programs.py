@@ -14,10 +14,9 @@ memory is no such bound: it hardly falls when programs are dropped (the allocato
 import functools
 import hashlib
 import os
-import time
 from pathlib import Path
 
-from .files import remove_stale_temporaries, write_atomically
+from .files import remove_older, remove_stale_temporaries, write_atomically
 
 UNUSED_AFTER = 30 * 86400.0  # [s]: a saved program not loaded for this long is deleted (see ``saved``)
 
@@ -213,12 +212,7 @@ def _tidy(folder: Path) -> None:
         return
     _TIDIED.add(folder)
     remove_stale_temporaries(folder)
-    for path in folder.glob("*.program"):
-        try:
-            if time.time() - path.stat().st_mtime > UNUSED_AFTER:
-                path.unlink()
-        except FileNotFoundError:  # removed by another process meanwhile
-            pass
+    remove_older(folder, "*.program", UNUSED_AFTER)
 
 
 def saved(fn):
