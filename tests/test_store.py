@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tcaacg_jax.analysis.store import CHECKSUM, load_chunk, save_chunk, store_key
+from tcaacg_jax.hybrid import programs
 from tcaacg_jax.hybrid.files import STALE_AFTER, remove_stale_temporaries
 from tcaacg_jax.hybrid.solver import SolverConfig
 
@@ -96,10 +97,23 @@ def test_a_killed_writers_temporary_file_is_removed_once_stale(tmp_path):
     assert sorted(os.listdir(tmp_path)) == [live.name, "c.npz"]
 
 
-def test_store_key_covers_the_spec_and_the_solver_settings():
+def test_store_key_covers_the_spec_the_solver_settings_and_the_source(monkeypatch):
     spec = {"base": {"k": 100.0}, "axes": {"r0": [0.1, 0.11]}, "n_iter": 120}
     key = store_key(spec)
     assert len(key) == 12 and key == store_key(dict(spec))
     assert key != store_key({**spec, "n_iter": 121})
     assert key != store_key(spec, SolverConfig(rtol=1e-10))
     assert key == store_key(spec, SolverConfig())
+    # Edited code of the same version: its store is another one.
+    monkeypatch.setattr(programs, "source_hash", lambda: "edited")
+    assert key != store_key(spec)
+
+
+def test_a_chunk_for_other_points_is_refused_with_one_line(tmp_path, capsys):
+    path, points = tmp_path / "c.npz", np.array([[0, 1], [1, 0], [1, 1], [2, 0], [0, 2]])
+    save_chunk(path, {**chunk(), "points": points})
+    keys = (*KEYS, "points")
+    assert load_chunk(path, keys, 5, {"points": points[::-1]}) is None
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "other points" in err
+    assert load_chunk(path, keys, 5, {"points": points}) is not None

@@ -209,11 +209,12 @@ def atlas(
             # than a chunk, and the workers should share the costly groups.
             n_chunks = max(-(-len(points) // size), min(workers, -(-len(points) // MIN_SHARE)))
             chunks += [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
-        keys = OUTPUTS + EXTRA_OUTPUTS[kind]
+        # A chunk file holds its grid points too, so that it is read only as those points' results.
+        keys = OUTPUTS + EXTRA_OUTPUTS[kind] + ("points",)
         futures = []
         for c, chunk in enumerate(chunks):
             path = None if store is None else store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
-            out = None if path is None else load_chunk(path, keys, len(chunk))
+            out = None if path is None else load_chunk(path, keys, len(chunk), {"points": np.array(chunk)})
             if out is not None:
                 futures.append((chunk, path, out, None))
                 continue
@@ -233,7 +234,7 @@ def atlas(
             if future is not None:
                 out = future.result()
                 if path is not None:
-                    save_chunk(path, out)
+                    save_chunk(path, {**out, "points": np.array(chunk)})
             merge(chunk, out)
             if progress is not None:
                 progress(int(np.sum(result["status"] >= 0) + np.sum(searched)), total + to_search)

@@ -19,8 +19,11 @@ A killed writer's temporary file is never read; ``files.remove_stale_temporaries
 a sweep opens its store) deletes those old enough that no live writer can still own them.
 
 ``store_key`` names a sweep's files by a hash of everything that changes a result: the caller's
-description of the sweep (parameters, grid, seeds, iteration counts) plus the solver settings
-and the versions of this package and of the numerical libraries it runs on.
+description of the sweep (parameters, grid, seeds, iteration counts) plus the solver settings,
+the package's source (so that a store outlives no change of the code, released or not) and the
+versions of the numerical libraries it runs on. A chunk file can also hold what it must match
+(``load_chunk``'s ``expect``: the atlas stores the grid points of each chunk), so that a file
+of the right name but for other points is recomputed, not read.
 """
 
 import hashlib
@@ -55,18 +58,22 @@ def save_chunk(path, out: dict) -> None:
     write_atomically(path, lambda name: np.savez(name, **arrays, **{CHECKSUM: np.asarray(checksum(arrays))}))
 
 
-def load_chunk(path, keys, n: int) -> dict | None:
+def load_chunk(path, keys, n: int, expect: dict | None = None) -> dict | None:
     """The arrays of the chunk file ``path`` if it is complete and what the caller expects, else None.
 
     ``keys``: the names the file must hold (no more, no fewer); ``n``: the leading length of
-    every array (the chunk's number of points). A missing file gives None silently; a file that
-    cannot be read (truncated, garbled, not an npz), whose checksum does not match, or whose keys
-    or lengths differ gives None and one line on stderr, so that the caller recomputes the chunk
-    (``save_chunk`` then replaces the bad file)."""
+    every array (the chunk's number of points); ``expect``: arrays (named among ``keys``) the
+    file's must equal, e.g. the chunk's grid points. A missing file gives None silently; a file
+    that cannot be read (truncated, garbled, not an npz), whose checksum does not match, or whose
+    keys, lengths or expected arrays differ gives None and one line on stderr, so that the caller
+    recomputes the chunk (``save_chunk`` then replaces the bad file)."""
     path = Path(path)
     if not path.exists():
         return None
     arrays, problem = _read(path, keys, n)
+    for name, value in (expect or {}).items():
+        if problem is None and not np.array_equal(arrays[name], value):
+            problem = f"holds other {name} than this chunk's"
     if problem is not None:
         print(f"store: chunk {path} {problem}; recomputing it", file=sys.stderr)
         return None
@@ -108,16 +115,18 @@ def store_key(spec: dict, config=None) -> str:
     """A short hash (12 hex digits) naming a sweep's chunk files, so one store holds several sweeps.
 
     ``spec``: a JSON-able description of the sweep (parameters, grid, seeds, iterations, chunking);
-    to it are added the solver settings ``config`` (default: the map's ``DEFAULT_CONFIG``) and
-    the versions of tcaacg_jax, jax, diffrax and equinox, so that a store written with other
-    settings or code is never read as this sweep's results."""
+    to it are added the solver settings ``config`` (default: the map's ``DEFAULT_CONFIG``), a
+    hash of the package's source and the versions of tcaacg_jax, jax, diffrax and equinox, so
+    that a store written with other settings or code is never read as this sweep's results."""
     from importlib.metadata import version
 
     from ..hybrid.poincare import DEFAULT_CONFIG
+    from ..hybrid.programs import source_hash
 
     full = {
         **spec,
         "solver_settings": solver_settings(DEFAULT_CONFIG if config is None else config),
+        "source": source_hash(),
         "versions": {lib: version(lib) for lib in ("tcaacg_jax", "jax", "diffrax", "equinox")},
     }
     return hashlib.sha1(json.dumps(full, sort_keys=True).encode()).hexdigest()[:12]

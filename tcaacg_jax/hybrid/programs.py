@@ -75,7 +75,7 @@ _STATIC_TYPES = (bool, int, float, str, type(None))
 
 
 @functools.cache
-def _source_hash() -> str:
+def source_hash() -> str:
     """A hash of the package's source: a program saved by other code is never used."""
     digest = hashlib.sha256()
     for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
@@ -161,7 +161,7 @@ def _key(fn, leaves, static) -> str | None:
             jax.__version__,
             jax.default_backend(),
             bool(jax.config.jax_enable_x64),
-            _source_hash(),
+            source_hash(),
         )
     )
     return hashlib.sha256(text.encode()).hexdigest()[:32]
