@@ -157,7 +157,6 @@ def track(
     period: int,
     config: SolverConfig = DEFAULT_CONFIG,
     tol: float = 1e-10,
-    max_iter: int = 8,
     quick: int = 5,
     first_step: float = 0.5,
     min_step: float = 1 / 256,
@@ -166,7 +165,8 @@ def track(
     """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
     (``correct`` with tangent e_4) from a secant predictor, doubled after a quick correction
-    (<= ``quick`` iterations) and halved after a failed or slow one, down to ``min_step``.
+    (at most ``quick`` iterations, where each correction stops: a slower one would be refused
+    anyway) and halved after a failed one, down to ``min_step``.
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
     mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
     be followed: a fold, a failure boundary or a non-smooth switch lies in between). Pure,
@@ -175,7 +175,7 @@ def track(
     q = jnp.asarray(q, jnp.float64)
     blank = jax.tree_util.tree_map(
         lambda sd: jnp.zeros(sd.shape, sd.dtype),
-        jax.eval_shape(lambda: correct(jnp.zeros(4), e4, p_from, p_to, period, config, tol, max_iter)),
+        jax.eval_shape(lambda: correct(jnp.zeros(4), e4, p_from, p_to, period, config, tol, quick)),
     )
 
     def cond(c):
@@ -187,8 +187,8 @@ def track(
         target = jnp.minimum(mu + dmu, 1.0)
         secant = (q - q_prev) / jnp.where(mu > mu_prev, mu - mu_prev, 1.0)
         pred = jnp.where(mu > mu_prev, q + secant * (target - mu), q)
-        new = correct(jnp.concatenate([pred, target[None]]), e4, p_from, p_to, period, config, tol, max_iter)
-        ok = new.converged & (new.iterations <= quick)
+        new = correct(jnp.concatenate([pred, target[None]]), e4, p_from, p_to, period, config, tol, quick)
+        ok = new.converged  # in at most ``quick`` iterations
         arrived = ok & (target >= 1.0)
         dmu_next = jnp.where(ok, 2 * dmu, dmu / 2)
         last = jax.tree_util.tree_map(lambda a, b: jnp.where(arrived, a, b), new, last)
