@@ -70,6 +70,11 @@ from .gait import orbit_steps
 EVENT_TYPES = ("fold", "period_doubling", "neimark_sacker", "pushoff_class", "boundary", "merge")
 
 
+def _fixed_mu_tangent():
+    """The corrector's tangent of a natural-parameter step, e_4: mu held fixed."""
+    return jnp.eye(4, dtype=jnp.float64)[3]
+
+
 class Correction(eqx.Module):
     """A corrected point (batched under vmap).
 
@@ -94,12 +99,20 @@ def params_at(p_from, p_to, mu):
     return jax.tree_util.tree_map(lambda a, b: a + mu * (b - a), p_from, p_to)
 
 
-def _evaluate(x, p_from, p_to, period, config):
-    def f(x):
-        q_p, status, states, infos = orbit_steps(x[:3], params_at(p_from, p_to, x[3]), period, config)
-        return q_p - x[:3], (q_p - x[:3], status, states, infos)
+def _evaluate(x, p_from, p_to, period, config, mu_fixed=False):
+    """F at x with ``DF`` (3 x 4; with ``mu_fixed`` only its q columns are computed, the mu
+    column left zero: a natural-parameter step never uses it, and it costs a fifth of the
+    forward-mode pass), the orbit's status, states, StepInfos and the residual's max norm."""
 
-    jac, (res, status, states, infos) = jax.jacfwd(f, has_aux=True)(x)
+    def f(q, mu):
+        q_p, status, states, infos = orbit_steps(q, params_at(p_from, p_to, mu), period, config)
+        return q_p - q, (q_p - q, status, states, infos)
+
+    if mu_fixed:
+        jac_q, (res, status, states, infos) = jax.jacfwd(f, has_aux=True)(x[:3], x[3])
+        jac = jnp.concatenate([jac_q, jnp.zeros((3, 1), jac_q.dtype)], axis=1)
+    else:
+        jac, (res, status, states, infos) = jax.jacfwd(lambda x: f(x[:3], x[3]), has_aux=True)(x)
     norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
     return res, jac, status, states, infos, norm
 
@@ -115,7 +128,8 @@ def correct(
     max_iter: int = 8,
 ) -> Correction:
     """Newton on ``[F(x); tangent . (x - x_pred)] = 0`` from ``x_pred`` (pseudo-arclength
-    corrector; ``tangent = e_4`` fixes mu, natural-parameter Newton). Pure, jit/vmap-able.
+    corrector; ``tangent = e_4`` fixes mu, natural-parameter Newton; ``tangent = None`` too, and
+    ``jacobian``'s mu column is then not computed: zero). Pure, jit/vmap-able.
 
     Stops at residual <= tol, after ``max_iter`` iterations, when a step of the orbit fails,
     or when the residual grows tenfold (divergence)."""
@@ -124,16 +138,19 @@ def correct(
         it, x, res, jac, status, states, infos, norm, best = c
         return (it < max_iter) & (norm > tol) & (status == Status.OK) & (norm < 10 * best)
 
+    mu_fixed = tangent is None
+    tangent = _fixed_mu_tangent() if mu_fixed else tangent
+
     def body(c):
         it, x, res, jac, status, states, infos, norm, best = c
         system = jnp.concatenate([jac, tangent[None]], axis=0)
         rhs = -jnp.concatenate([res, (tangent @ (x - x_pred))[None]])
         dx = jnp.linalg.solve(system, rhs)
         x = x + jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
-        return (it + 1, x) + _evaluate(x, p_from, p_to, period, config) + (jnp.minimum(best, norm),)
+        return (it + 1, x) + _evaluate(x, p_from, p_to, period, config, mu_fixed) + (jnp.minimum(best, norm),)
 
     x_pred = jnp.asarray(x_pred, jnp.float64)
-    start = (0, x_pred) + _evaluate(x_pred, p_from, p_to, period, config)
+    start = (0, x_pred) + _evaluate(x_pred, p_from, p_to, period, config, mu_fixed)
     it, x, res, jac, status, states, infos, norm, _ = jax.lax.while_loop(cond, body, start + (start[-1],))
     return Correction(
         x=x,
@@ -169,13 +186,13 @@ def track(
     anyway) and halved after a failed one, down to ``min_step``.
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
     mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
-    be followed: a fold, a failure boundary or a non-smooth switch lies in between). Pure,
-    jit/vmap-able (``period`` and the settings static)."""
-    e4 = jnp.eye(4, dtype=jnp.float64)[3]
+    be followed: a fold, a failure boundary or a non-smooth switch lies in between; its
+    ``jacobian``'s mu column is not computed: zero). Pure, jit/vmap-able (``period`` and the
+    settings static)."""
     q = jnp.asarray(q, jnp.float64)
     blank = jax.tree_util.tree_map(
         lambda sd: jnp.zeros(sd.shape, sd.dtype),
-        jax.eval_shape(lambda: correct(jnp.zeros(4), e4, p_from, p_to, period, config, tol, quick)),
+        jax.eval_shape(lambda: correct(jnp.zeros(4), None, p_from, p_to, period, config, tol, quick)),
     )
 
     def cond(c):
@@ -187,7 +204,7 @@ def track(
         target = jnp.minimum(mu + dmu, 1.0)
         secant = (q - q_prev) / jnp.where(mu > mu_prev, mu - mu_prev, 1.0)
         pred = jnp.where(mu > mu_prev, q + secant * (target - mu), q)
-        new = correct(jnp.concatenate([pred, target[None]]), e4, p_from, p_to, period, config, tol, quick)
+        new = correct(jnp.concatenate([pred, target[None]]), None, p_from, p_to, period, config, tol, quick)
         ok = new.converged  # in at most ``quick`` iterations
         arrived = ok & (target >= 1.0)
         dmu_next = jnp.where(ok, 2 * dmu, dmu / 2)
