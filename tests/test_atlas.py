@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.atlas import InProcessExecutor, atlas, breakdown, breakdown_line, to_dataset
+from tcaacg_jax.analysis.attractors import tracked_attractors
+from tcaacg_jax.model.params import PARAMETER_FIELDS
 
 AXES = {"r0": np.array([0.105, 0.11, 0.115]), "trig": np.array([-0.3, -0.25, -0.2, 0.6])}
 
@@ -98,6 +100,26 @@ def test_a_store_made_without_the_search_resumes_into_it(base, seeds, tmp_path):
     assert calls[0][1] == 12 and calls[-1] == (12 + resumed["searched"].sum(),) * 2
     assert again.submitted == len(new)  # nothing of the first run was computed again
     assert_same_atlas(resumed, atlas(base, AXES, seeds, chunk_size=4, search=True))
+
+
+def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compression(base):
+    """Four walkers, theta_trig -0.6 to 0.26 rad, tracked from r0 0.012 to 0.008 m in one
+    vmapped block (the gait there does not depend on the trigger: it moves from theta_s' 0.336
+    to 0.274 rad/s). With the mu column of DF in tracking's Newton passes, every member of such
+    a block failed, though each arrives alone (so the atlas of a 41 x 23 grid lost its 46 gaits
+    at r0 0.004 and 0.008 m); at fixed mu only the q columns are computed, and all arrive."""
+    trig = np.linspace(-0.6, 0.3, 23)[[0, 7, 14, 21]]
+    fields = {f: np.full(4, float(getattr(base, f))) for f in PARAMETER_FIELDS}
+    found, _ = tracked_attractors(
+        np.tile([0.3359999294110199, 0.17631825710915247, 0.32066380270517747], (4, 1)),
+        np.ones(4, int),
+        *(tc.Params(**{**fields, "r0": np.full(4, r0), "trig": trig}) for r0 in (0.012, 0.008)),
+    )
+    assert np.all(found.status == tc.Status.OK) and np.all(found.period == 1)
+    np.testing.assert_allclose(
+        found.q, np.tile([0.27393795398895743, 0.1441289488347183, 0.265555150613797], (4, 1)), atol=1e-8
+    )
+    assert np.all(np.abs(found.max_abs_eig - 0.68383) < 1e-4) and np.all(np.abs(found.speed - 0.22899) < 1e-5)
 
 
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):

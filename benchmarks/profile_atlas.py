@@ -1,0 +1,82 @@
+"""Where an atlas's time goes: wall seconds in each of its vmapped block programs.
+
+    python benchmarks/profile_atlas.py [--r0 0:0.16:41] [--trig -0.6:0.3:23] [--k 100] [--out FILE.nc]
+
+Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search) and times every
+call of the three programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
+neighbour's orbit followed to each point, ``continuation.track``), ``_newton_batch`` and
+``_leave_batch`` (step 2, ``attractors_batch``: Newton for period 1, then the walks). The first
+call of each program is reported apart (it loads or compiles it); later first calls of the same
+program at another period (tracking compiles one program per period) are not told apart, so
+run it twice with the same ``TCAACG_CACHE`` and read the second, warm, run. The rest of the wall
+time is the seed search, the host's bookkeeping between chunks and the programs not timed.
+Pin it to one core (``taskset -c 0``) for per-core figures.
+"""
+
+import argparse
+import collections
+import os
+import time
+
+import numpy as np
+
+PROGRAMS = ("_track_batch", "_newton_batch", "_leave_batch")
+
+
+def axis(text):
+    lo, hi, n = text.split(":")
+    return np.linspace(float(lo), float(hi), int(n))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--r0", default="0:0.16:41")
+    ap.add_argument("--trig", default="-0.6:0.3:23")
+    ap.add_argument("--k", type=float, default=100.0)
+    ap.add_argument("--out", default=None, help="save the atlas dataset here (netCDF)")
+    args = ap.parse_args()
+
+    import jax
+
+    import tcaacg_jax as tc
+    from tcaacg_jax.analysis import attractors
+    from tcaacg_jax.analysis.atlas import breakdown, breakdown_line
+
+    if os.environ.get("TCAACG_CACHE"):
+        jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    spent, calls, first = collections.Counter(), collections.Counter(), {}
+
+    def timed(name, fn):
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            out = jax.block_until_ready(fn(*args, **kwargs))
+            seconds = time.perf_counter() - t
+            if name in first:
+                spent[name] += seconds
+            else:
+                first[name] = seconds
+            calls[name] += 1
+            return out
+
+        return call
+
+    for name in PROGRAMS:  # looked up as module globals at each call
+        setattr(attractors, name, timed(name, getattr(attractors, name)))
+    t = time.perf_counter()
+    ds = tc.sweep({"r0": axis(args.r0), "trig": axis(args.trig)}, {"k": args.k}, search=False, progress=False)
+    wall = time.perf_counter() - t
+    print(breakdown_line(breakdown(ds)))
+    print(f"atlas {args.r0} x {args.trig} at k = {args.k:g}: {ds['status'].size} points in {wall:.1f} s wall")
+    for name in PROGRAMS:
+        print(
+            f"  {name}: {spent[name]:.1f} s over {calls[name] - 1} calls after the first ({first.get(name, 0):.1f} s)"
+        )
+    rest = wall - sum(spent.values()) - sum(first.values())
+    print(f"  the rest (seed search, bookkeeping, other programs): {rest:.1f} s")
+    if args.out:
+        ds.to_netcdf(args.out)
+
+
+if __name__ == "__main__":
+    main()
