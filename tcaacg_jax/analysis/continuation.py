@@ -181,7 +181,7 @@ def track(
 ) -> Correction:
     """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
-    (``correct`` with tangent e_4) from a secant predictor, doubled after a quick correction
+    (``correct`` with ``tangent=None``) from a secant predictor, doubled after a quick correction
     (at most ``quick`` iterations, where each correction stops: a slower one would be refused
     anyway) and halved after a failed one, down to ``min_step``.
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
