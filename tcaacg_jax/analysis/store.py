@@ -70,17 +70,14 @@ def load_chunk(path, keys, n: int, expect: dict | None = None) -> dict | None:
     path = Path(path)
     if not path.exists():
         return None
-    arrays, problem = _read(path, keys, n)
-    for name, value in (expect or {}).items():
-        if problem is None and not np.array_equal(arrays[name], value):
-            problem = f"holds other {name} than this chunk's"
+    arrays, problem = _read(path, keys, n, expect or {})
     if problem is not None:
         print(f"store: chunk {path} {problem}; recomputing it", file=sys.stderr)
         return None
     return arrays
 
 
-def _read(path: Path, keys, n: int) -> tuple[dict, str | None]:
+def _read(path: Path, keys, n: int, expect: dict) -> tuple[dict, str | None]:
     """The arrays of a chunk file and what is wrong with it (None if nothing)."""
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -95,6 +92,9 @@ def _read(path: Path, keys, n: int) -> tuple[dict, str | None]:
     lengths = {name: a.shape[0] if a.ndim else None for name, a in arrays.items()}
     if any(length != n for length in lengths.values()):
         return arrays, f"has leading lengths {lengths}, expected {n}"
+    for name, value in expect.items():
+        if not np.array_equal(arrays[name], value):
+            return arrays, f"holds other {name} than this chunk's"
     return arrays, None
 
 
