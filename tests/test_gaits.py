@@ -64,6 +64,9 @@ def test_a_walk_that_settles_slowly_walks_on_to_its_period_two_gait():
     assert float(a.max_abs_eig) == pytest.approx(0.885, abs=1e-3)
     q2, _ = tc.return_map(a.q, p, 2)
     assert float(jnp.max(jnp.abs(q2 - a.q))) <= 1e-9
+    # Its eigenvalues are those of the polished orbit, as Newton on G^2 gives them, not of the
+    # walk's last states (settled to 1e-4 only: |lambda| was 2.5e-4 off here).
+    assert float(a.max_abs_eig) == pytest.approx(float(tc.fixed_point(a.q, p, 2).max_abs_eig), abs=1e-6)
 
 
 @pytest.mark.slow  # each compiles an attractor search of its own: minutes

@@ -9,10 +9,11 @@ JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points a
    settled;
 2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
    for the last P states;
-3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P orbit
-   points, computed for the last 8 and masked, so P need not be static;
+3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P states
+   of the walk, computed for the last 8 and masked, so P need not be static;
 4. chord-Newton steps ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)`` polish the orbit point until the
-   residual is below ``tol`` (verified with P fresh steps of the map).
+   residual is below ``tol`` (verified with P fresh steps of the map);
+5. the eigenvalues are those of ``DG^P`` computed again at the polished orbit.
 """
 
 import equinox as eqx
@@ -164,36 +165,58 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
     safe_period = jnp.maximum(period, 1)
 
     def refine(_):
-        # DG^P = DG(q_{n-1}) ... DG(q_{n-P}): Jacobians at the last 8 states, the older masked.
-        jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(tail[-MAX_PERIOD - 1 : -1])
-        use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
-        product = jax.lax.fori_loop(
-            0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
-        )
-        chord = product - jnp.eye(3)
+        def product_at(rows):
+            # DG^P = DG(rows[7]) ... DG(rows[8 - P]): Jacobians at 8 states, the older masked.
+            jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(rows)
+            use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
+            return jax.lax.fori_loop(
+                0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
+            )
 
         def residual(q):
             states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
             return states[-1] - q, states, step_infos, status
 
-        def polish(i, carry):
-            # One residual per pass, the last pass only measuring: one copy of the orbit's
-            # steps in the compiled program instead of two.
-            q = carry[0]
-            res, states, step_infos, status = residual(q)
-            dq = jnp.linalg.solve(chord, -res)
-            move = (i < newton_steps) & (status == Status.OK) & jnp.all(jnp.isfinite(dq))
-            return jnp.where(move, q + dq, q), res, states, step_infos, status
+        def polish(chord):
+            def one(i, carry):
+                # One residual per pass, the last pass only measuring: one copy of the orbit's
+                # steps in the compiled program instead of two.
+                q = carry[0]
+                res, states, step_infos, status = residual(q)
+                dq = jnp.linalg.solve(chord, -res)
+                move = (i < newton_steps) & (status == Status.OK) & jnp.all(jnp.isfinite(dq))
+                return jnp.where(move, q + dq, q), res, states, step_infos, status
 
-        start = tail[-1 - safe_period]
-        first_pass = jax.eval_shape(residual, start)
-        zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), first_pass)
-        q_ref, res, states, step_infos, status = jax.lax.fori_loop(0, newton_steps + 1, polish, (start, *zeros))
+            start = tail[-1 - safe_period]
+            zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(residual, start))
+            return jax.lax.fori_loop(0, newton_steps + 1, one, (start, *zeros))
+
+        def orbit_rows(polished):
+            # The orbit: q_ref and the states after its first P - 1 steps (``states`` holds the
+            # last 8 states of the P steps, so the orbit's rows end at index 8 - 1 - 1).
+            q_ref, _, states, _, _ = polished
+            return jnp.concatenate([q_ref[None], jnp.roll(states, safe_period, axis=0)[: MAX_PERIOD - 1]])
+
+        def one_round(r, carry):
+            # Round 0: the Jacobians at the walk's last P states, the chord of the polish;
+            # round 1: at the polished orbit, for its eigenvalues (the walk settled only to
+            # ``detect_tol``, which moves |lambda| by up to ~5e-3). One copy of each in the program.
+            rows, polished, _ = carry
+            product = product_at(rows)
+            polished = jax.lax.cond(r == 0, lambda: polish(product - jnp.eye(3)), lambda: polished)
+            walks = polished[4] == Status.OK
+            # The orbit's P points in the rows the mask uses (the last P), oldest first.
+            rows = jnp.where(walks, jnp.roll(orbit_rows(polished), MAX_PERIOD - safe_period, axis=0), rows)
+            return rows, polished, product
+
+        first_rows = tail[-MAX_PERIOD - 1 : -1]
+        zeros = jax.tree_util.tree_map(
+            lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(polish, jnp.eye(3, dtype=jnp.float64))
+        )
+        _, polished, product = jax.lax.fori_loop(0, 2, one_round, (first_rows, zeros, jnp.eye(3, dtype=jnp.float64)))
+        q_ref, res, _, step_infos, status = polished
         res_norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
-        # The orbit: q_ref and the states after its first P - 1 steps (``states`` holds the
-        # last 8 states of the P steps, so the orbit's rows end at index 8 - 1 - 1).
-        orbit = jnp.concatenate([q_ref[None], jnp.roll(states, safe_period, axis=0)[: MAX_PERIOD - 1]])
-        return q_ref, res_norm, orbit, step_infos, product
+        return q_ref, res_norm, orbit_rows(polished), step_infos, product
 
     def skip(_):
         shapes = jax.eval_shape(refine, None)
