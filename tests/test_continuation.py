@@ -182,3 +182,19 @@ def test_fold_turns_the_branch_back_onto_its_unstable_twin():
     assert np.max(np.abs(first.q - last.q)) > 1e-3
     q_next, info = tc.poincare_map(jnp.asarray(last.q), p)
     assert int(info.status) == tc.Status.OK and np.max(np.abs(np.asarray(q_next) - last.q)) < 1e-9
+
+
+@pytest.mark.slow  # compiles a tracker of its own
+def test_track_records_its_sub_steps_and_tracks_the_same(p2, p2_gait):
+    from tcaacg_jax.analysis.continuation import track
+
+    target = p2.replace(r0=0.105)
+    plain = track(p2_gait.q, p2, target, 1)
+    out, log = track(p2_gait.q, p2, target, 1, record=True)
+    np.testing.assert_array_equal(np.asarray(out.x), np.asarray(plain.x))
+    assert bool(out.converged) and bool(plain.converged)
+    made = np.asarray(log.target) > 0
+    assert made[0] and np.all(made[: made.sum()])  # the sub-steps fill the first rows
+    target_mu, converged = np.asarray(log.target)[made], np.asarray(log.converged)[made]
+    assert target_mu[0] == 0.5 and converged[-1] and target_mu[-1] == 1.0  # never one bare jump; it arrived
+    assert np.all(np.asarray(log.iterations)[made] <= 5)

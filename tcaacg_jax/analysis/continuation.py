@@ -178,7 +178,8 @@ def track(
     first_step: float = 0.5,
     min_step: float = 1 / 256,
     max_tries: int = 24,
-) -> Correction:
+    record: bool = False,
+):
     """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
     (``correct`` with ``tangent=None``) from a secant predictor, doubled after a quick correction
@@ -187,8 +188,9 @@ def track(
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
     mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
     be followed: a fold, a failure boundary or a non-smooth switch lies in between; its
-    ``jacobian``'s mu column is not computed: zero). Pure, jit/vmap-able (``period`` and the
-    settings static)."""
+    ``jacobian``'s mu column is not computed: zero). With ``record``, ``(correction,
+    TrackRecord)``: what each sub-step tried (for profiling the sub-steps; the same correction).
+    Pure, jit/vmap-able (``period`` and the settings static)."""
     q = jnp.asarray(q, jnp.float64)
     blank = jax.tree_util.tree_map(
         lambda sd: jnp.zeros(sd.shape, sd.dtype),
@@ -196,11 +198,11 @@ def track(
     )
 
     def cond(c):
-        mu, dmu, q, q_prev, mu_prev, tries, done, last = c
+        mu, dmu, q, q_prev, mu_prev, tries, done, last, log = c
         return ~done & (tries < max_tries)
 
     def body(c):
-        mu, dmu, q, q_prev, mu_prev, tries, done, last = c
+        mu, dmu, q, q_prev, mu_prev, tries, done, last, log = c
         target = jnp.minimum(mu + dmu, 1.0)
         secant = (q - q_prev) / jnp.where(mu > mu_prev, mu - mu_prev, 1.0)
         pred = jnp.where(mu > mu_prev, q + secant * (target - mu), q)
@@ -209,6 +211,12 @@ def track(
         arrived = ok & (target >= 1.0)
         dmu_next = jnp.where(ok, 2 * dmu, dmu / 2)
         last = jax.tree_util.tree_map(lambda a, b: jnp.where(arrived, a, b), new, last)
+        if record:
+            log = TrackRecord(
+                target=log.target.at[tries].set(target),
+                converged=log.converged.at[tries].set(ok),
+                iterations=log.iterations.at[tries].set(new.iterations),
+            )
         return (
             jnp.where(ok, target, mu),
             dmu_next,
@@ -218,13 +226,28 @@ def track(
             tries + 1,
             arrived | (dmu_next < min_step),
             last,
+            log,
         )
 
     zero = jnp.zeros((), jnp.float64)
-    start = (zero, jnp.asarray(first_step, jnp.float64), q, q, zero, 0, jnp.asarray(False), blank)
-    mu, _, q, _, _, _, _, last = jax.lax.while_loop(cond, body, start)
+    log = None
+    if record:
+        log = TrackRecord(jnp.zeros(max_tries), jnp.zeros(max_tries, bool), jnp.zeros(max_tries, int))
+    start = (zero, jnp.asarray(first_step, jnp.float64), q, q, zero, 0, jnp.asarray(False), blank, log)
+    mu, _, q, _, _, _, _, last, log = jax.lax.while_loop(cond, body, start)
     arrived = last.converged
-    return eqx.tree_at(lambda c: c.x, last, jnp.where(arrived, last.x, jnp.concatenate([q, mu[None]])))
+    out = eqx.tree_at(lambda c: c.x, last, jnp.where(arrived, last.x, jnp.concatenate([q, mu[None]])))
+    return (out, log) if record else out
+
+
+class TrackRecord(eqx.Module):
+    """The sub-steps of one ``track`` (batched under vmap), shape (max_tries,), rows past the
+    last sub-step zero: ``target`` the mu each tried, ``converged`` whether its correction did
+    (within ``quick`` iterations), ``iterations`` its Newton iterations."""
+
+    target: jax.Array
+    converged: jax.Array
+    iterations: jax.Array
 
 
 def tangent_at(jacobian, previous) -> np.ndarray:
