@@ -200,7 +200,8 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
         def one_round(r, carry):
             # Round 0: the Jacobians at the walk's last P states, the chord of the polish;
             # round 1: at the polished orbit, for its eigenvalues (the walk settled only to
-            # ``detect_tol``, which moves |lambda| by up to ~5e-3). One copy of each in the program.
+            # ``detect_tol``: |lambda| was 2.5e-4 off at r0 0.067, trig -0.54). One copy of each
+            # in the program; ``polished[4]`` is the status of its orbit.
             rows, polished, _ = carry
             product = product_at(rows)
             polished = jax.lax.cond(r == 0, lambda: polish(product - jnp.eye(3)), lambda: polished)
