@@ -27,6 +27,9 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from profile_atlas import axis  # noqa: E402  (the grid flags as profile_atlas.py reads them)
+
 RULES = (
     [("at most %d sub-steps" % t, ("tries", t)) for t in (8, 12, 16)]
     + [("stop after %d failed sub-steps" % f, ("failures", f)) for f in (4, 8, 12)]
@@ -35,11 +38,6 @@ RULES = (
         for w, x in ((4, 0.01), (6, 0.01), (6, 0.03), (8, 0.03))
     ]
 )
-
-
-def axis(text):
-    lo, hi, n = text.split(":")
-    return np.linspace(float(lo), float(hi), int(n))
 
 
 def stop_at(rule, converged, target):
@@ -86,7 +84,6 @@ def main():
     ap.add_argument("--core", type=int, default=None, help="pin to this core, XLA to one thread")
     args = ap.parse_args()
     if args.core is not None:
-        sys.path.insert(0, os.path.dirname(__file__))
         from pinning import pin_to_one_core
 
         print(pin_to_one_core(args.core))
