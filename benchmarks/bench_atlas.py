@@ -11,7 +11,8 @@ Jacobians, same tolerances), measured on a sample of the atlas's own points in t
 DIR`` passes a chunk store to it (a killed run resumes there). It also reports the atlas's
 peak memory (its process tree, sampled from /proc: ``memory.py``) and the XLA compile seconds of
 each program of a 3 x 3 atlas. What limits the figure: the waves' barriers (a wave waits for its
-slowest chunk), the lockstep of each vmapped block, and ``find_gait`` at every point left
+slowest chunk), the lockstep of the walks' vmapped blocks (tracking's queues refill their lanes, but
+a queue still ends with its slowest orbit), and ``find_gait`` at every point left
 without a gait (a serial search per point).
 
 The sample: grid points in the order of a random permutation, each started from the fixed

@@ -4,7 +4,7 @@
 
 Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search) and times every
 call of the three programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
-neighbour's orbit followed to each point, ``continuation.track``), ``_newton_batch`` and
+neighbour's orbit followed to each point, ``continuation.track_queue``), ``_newton_batch`` and
 ``_leave_batch`` (step 2, ``attractors_batch``: Newton for period 1, then the walks). The first
 call of each program is reported apart (it loads or compiles it); later first calls of the same
 program at another period (tracking compiles one program per period) are not told apart, so

@@ -3,21 +3,22 @@
     python benchmarks/profile_tracking.py [--r0 0:0.16:41] [--trig -0.6:0.3:23] [--k 100] [--core N]
 
 Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search), keeping the
-inputs of every tracking block (``attractors._track_batch``: step 1 of each wave, a neighbour's
-orbit followed to each point by ``continuation.track``), then tracks every block again with
-``track(..., record=True)``, which records each sub-step (the mu tried, whether its correction
-converged, its Newton iterations). It reports the orbits tracked and arrived, the sub-steps and
-failed sub-steps per orbit, and, exactly from the records (a rule that stops an orbit earlier
-truncates its sub-steps and changes none before), what such rules would save and lose:
+inputs of every tracking queue (``attractors._track_batch``: step 1 of each wave, a neighbour's
+orbit followed to each point by ``continuation.track_queue``), then tracks the orbits of every
+queue again with ``track(..., record=True)``, which records each sub-step (the mu tried, whether
+its correction converged, its Newton iterations). It reports the orbits tracked and arrived, the
+sub-steps and failed sub-steps per orbit, and, exactly from the records (a rule that stops an
+orbit earlier truncates its sub-steps and changes none before), what such rules would save and
+lose:
 
-- the Newton evaluations (G^P and its Jacobian) the blocks run in lockstep: per block, the sum
-  over its sub-steps of the largest member's evaluations, times the period (a vmapped ``while_loop`` runs until its slowest
-  member is done, each correction until its slowest member has converged or given up);
+- the lane evaluations of G^P and its Jacobian the queues run: per queue, its lanes times the
+  ticks of its schedule (each lane evaluates once per tick and takes the next orbit of the queue
+  when its own finishes, so the queue ends when its last orbit does), times the period;
 - the arrivals lost (such a point is left to the walks of step 2 instead).
 
 What limits tracking, and so the figure: the sub-steps of orbits that arrive late and of those
-that never do, in the same blocks; each sub-step costs up to 5 forward-mode Newton iterations
-of G^P. Run it on a warm cache (``TCAACG_CACHE``), or it is mostly compilation.
+that never do; each sub-step costs up to 6 evaluations (the predictor and at most 5 Newton
+iterations) of G^P. Run it on a warm cache (``TCAACG_CACHE``), or it is mostly compilation.
 """
 
 import argparse
@@ -56,18 +57,27 @@ def stop_at(rule, converged, target):
     return n
 
 
-def lockstep(blocks, rule=None):
-    """(lockstep Newton evaluations of all blocks, padding included, and arrivals lost) under
-    ``rule`` (None: as run)."""
+def schedule(evaluations, lanes):
+    """Ticks of a queue whose orbits need ``evaluations`` each, ``lanes`` at a time, a lane taking
+    the next orbit as soon as its own has finished (``continuation.track_queue``)."""
+    free = np.zeros(min(lanes, len(evaluations)), np.int64)
+    for e in evaluations:
+        free[np.argmin(free)] += e
+    return int(free.max())
+
+
+def lane_evaluations(queues, rule=None):
+    """(lane evaluations of all queues, times the period, and arrivals lost) under ``rule``
+    (None: as run)."""
     total, lost = 0, 0
-    for b in blocks:
-        its = b["evaluations"].copy()
-        for i in range(len(its)):
+    for b in queues:
+        needed = []
+        for i in range(len(b["tries"])):
             n = b["tries"][i]
             stop = n if rule is None else stop_at(rule, b["converged"][i, :n], b["target"][i, :n])
-            its[i, stop:] = 0
-            lost += int(b["real"][i] and b["arrived"][i] and stop < n)
-        total += int(its.max(axis=0).sum()) * b["period"]
+            needed.append(int(b["evaluations"][i, :stop].sum()))
+            lost += int(b["arrived"][i] and stop < n)
+        total += schedule(needed, b["lanes"]) * b["lanes"] * b["period"]
     return total, lost
 
 
@@ -99,68 +109,63 @@ def main():
     if os.environ.get("TCAACG_CACHE"):
         jax.config.update("jax_compilation_cache_dir", os.environ["TCAACG_CACHE"])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    captured, run_block, make_blocks, real = [], attractors._track_batch, attractors.blocks, [0]
+    captured, run_queue = [], attractors._track_batch
 
-    def counted_blocks(index, size):
-        # A block's last rows can be padding (copies of its first): its real rows are counted.
-        for rows, padded in make_blocks(index, size):
-            real[0] = len(rows)
-            yield rows, padded
-
-    def keep_inputs(qs, p_src, p_tgt, period, config):
-        out = run_block(qs, p_src, p_tgt, period, config)
-        captured.append((qs, p_src, p_tgt, period, config, np.asarray(out[0]), real[0]))
+    def keep_inputs(qs, p_src, p_tgt, n, period, config, lanes):
+        out = run_queue(qs, p_src, p_tgt, n, period, config, lanes)
+        captured.append((qs[:n], p_src, p_tgt, int(n), period, config, lanes, np.asarray(out[0])[:n]))
         return out
 
-    # Both looked up as module globals at each call; tracking calls its block right after each yield.
-    attractors._track_batch, attractors.blocks = keep_inputs, counted_blocks
+    attractors._track_batch = keep_inputs  # looked up as a module global at each call
     t = time.perf_counter()
     ds = tc.sweep({"r0": axis(args.r0), "trig": axis(args.trig)}, {"k": args.k}, search=False, progress=False)
     print(breakdown_line(breakdown(ds)))
     print(
-        f"atlas {args.r0} x {args.trig} at k = {args.k:g}: {time.perf_counter() - t:.1f} s, {len(captured)} tracking blocks"
+        f"atlas {args.r0} x {args.trig} at k = {args.k:g}: {time.perf_counter() - t:.1f} s, {len(captured)} tracking queues"
     )
 
     recorded = {}
-    blocks = []
-    for qs, p_src, p_tgt, period, config, arrived, n_real in captured:
+    queues = []
+    for qs, p_src, p_tgt, n, period, config, lanes, arrived in captured:
         if (period, config) not in recorded:
             one = lambda q, a, b, period=period, config=config: track(q, a, b, period, config, record=True)  # noqa: E731
             recorded[period, config] = jax.jit(jax.vmap(one))
-        c, log = recorded[period, config](jnp.asarray(qs), p_src, p_tgt)
-        converged = np.asarray(log.converged)
-        tries = np.asarray(log.target > 0).sum(axis=1)  # every sub-step tries a mu > 0
-        blocks.append(
+        first = lambda x, n=n: x[:n]  # noqa: E731
+        c, log = recorded[period, config](
+            jnp.asarray(qs), jax.tree_util.tree_map(first, p_src), jax.tree_util.tree_map(first, p_tgt)
+        )
+        queues.append(
             dict(
                 period=int(period),
-                real=np.arange(len(qs)) < n_real,
+                lanes=int(lanes),
                 arrived=np.asarray(c.converged),
-                tries=tries,
-                converged=converged,
+                tries=np.asarray(log.target > 0).sum(axis=1),  # every sub-step tries a mu > 0
+                converged=np.asarray(log.converged),
                 target=np.asarray(log.target),
                 # A correction evaluates G^P and its Jacobian once, then once per iteration.
                 evaluations=np.where(np.asarray(log.target) > 0, np.asarray(log.iterations) + 1, 0),
             )
         )
-        if not np.array_equal(np.asarray(c.converged), arrived):
-            print("warning: a block re-run with the record arrived elsewhere than in the atlas")
-    real = np.concatenate([b["real"] for b in blocks])
-    arrived = np.concatenate([b["arrived"] for b in blocks])[real]
-    tries = np.concatenate([b["tries"] for b in blocks])[real]
-    failures = np.concatenate([b["tries"] - b["converged"].sum(axis=1) for b in blocks])[real]
-    print(
-        f"orbits tracked: {len(arrived)} (and {int(np.sum(~real))} copies padding the blocks), arrived: {int(arrived.sum())}"
-    )
+        differ = int(np.sum(np.asarray(c.converged) != arrived))
+        if differ:
+            # Corrections that converge in exactly ``quick`` iterations sit on a knife edge, which
+            # the rounding of another batching can tip.
+            print(f"note: re-run with the record, {differ} of a queue's {n} orbits arrived otherwise than in the atlas")
+    arrived = np.concatenate([b["arrived"] for b in queues])
+    tries = np.concatenate([b["tries"] for b in queues])
+    failures = np.concatenate([b["tries"] - b["converged"].sum(axis=1) for b in queues])
+    print(f"orbits tracked: {len(arrived)}, arrived: {int(arrived.sum())}")
     print(f"  sub-steps of those that arrived (count: orbits): {histogram(tries[arrived])}")
     print(f"  sub-steps of those that did not: {histogram(tries[~arrived])}")
     print(f"  failed sub-steps of those that arrived: {histogram(failures[arrived])}")
     print(f"  failed sub-steps of those that did not: {histogram(failures[~arrived])}")
-    base, _ = lockstep(blocks)
-    print(f"Newton evaluations in lockstep (x period): {base}")
-    print("| rule | lockstep evaluations | arrivals lost |")
+    base, _ = lane_evaluations(queues)
+    needed = sum(int(b["evaluations"].sum()) * b["period"] for b in queues)
+    print(f"lane evaluations of G^P (x period): {base}, of which the orbits needed {needed} ({needed / base:.0%})")
+    print("| rule | lane evaluations | arrivals lost |")
     print("|---|---|---|")
     for name, rule in RULES:
-        total, lost = lockstep(blocks, rule)
+        total, lost = lane_evaluations(queues, rule)
         print(f"| {name} | {total / base:.2f}x | {lost} of {int(arrived.sum())} |")
 
 

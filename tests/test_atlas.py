@@ -3,6 +3,7 @@ and in many, resumable from its store, and failures carried as codes."""
 
 import json
 
+import jax
 import numpy as np
 import pytest
 from conftest import P2, assert_same_atlas
@@ -120,6 +121,31 @@ def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compressi
         found.q, np.tile([0.27393795398895743, 0.1441289488347183, 0.265555150613797], (4, 1)), atol=1e-8
     )
     assert np.all(np.abs(found.max_abs_eig - 0.68383) < 1e-4) and np.all(np.abs(found.speed - 0.22899) < 1e-5)
+
+
+def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
+    """20 orbits in one queue of 16 lanes (a lane whose orbit finishes takes the next) give what
+    the same orbits give in queues that fit their lanes, orbit by orbit: the targets, r0 from
+    0.002 to 0.03 m, take different numbers of sub-steps, and some cannot be followed."""
+    n = 20
+    fields = {f: np.full(n, float(getattr(base, f))) for f in PARAMETER_FIELDS}
+    qs = np.tile([0.3359999294110199, 0.17631825710915247, 0.32066380270517747], (n, 1))
+    ones = np.ones(n, int)
+    p_src = tc.Params(**{**fields, "r0": np.full(n, 0.012)})
+    p_tgt = tc.Params(**{**fields, "r0": np.linspace(0.002, 0.03, n), "trig": np.linspace(-0.6, 0.26, n)})
+    whole, starts = tracked_attractors(qs, ones, p_src, p_tgt)
+    halves = [
+        tracked_attractors(qs[h], ones[h], *(jax.tree_util.tree_map(lambda a, h=h: a[h], p) for p in (p_src, p_tgt)))
+        for h in (slice(0, 10), slice(10, n))
+    ]
+    status = np.concatenate([h[0].status for h in halves])
+    np.testing.assert_array_equal(whole.status, status)
+    assert 0 < np.sum(status == tc.Status.OK) < n  # a mix of arrivals and orbits left to the walks
+    for name in ("q", "max_abs_eig", "speed"):
+        np.testing.assert_allclose(
+            getattr(whole, name), np.concatenate([getattr(h[0], name) for h in halves]), atol=1e-12
+        )
+    np.testing.assert_allclose(starts, np.concatenate([h[1] for h in halves]), atol=1e-12)
 
 
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):

@@ -318,11 +318,11 @@ def attractors_batch(
 
 @saved
 @eqx.filter_jit
-def _track_batch(qs, p_src, p_tgt, period, config):
-    from .continuation import track
+def _track_batch(qs, p_src, p_tgt, n, period, config, lanes):
+    """``continuation.track_queue`` of the first ``n`` rows, each arrival's attractor."""
+    from .continuation import track_queue
 
-    def one(q, a, b):
-        c = track(q, a, b, period, config)
+    def attractor_at(c):
         eigenvalues = jnp.linalg.eigvals(c.jacobian[:, :3] + jnp.eye(3))
         first = jnp.argmin(c.orbit[:, 0])
         # An orbit that has collapsed onto half its period is left to the walks, which report
@@ -330,37 +330,40 @@ def _track_batch(qs, p_src, p_tgt, period, config):
         collapsed = (period > 1) and jnp.max(jnp.abs(c.orbit[period // 2] - c.orbit[0])) < 1e-7
         ok = c.converged & (jnp.max(jnp.abs(eigenvalues)) < 1) & ~collapsed
         status = jnp.where(ok, Status.OK, Status.APERIODIC)
-        found = _orbit_attractor(
+        return _orbit_attractor(
             ok, status, jnp.asarray(period), c.orbit[first], eigenvalues, c.residual, c.infos, first
         )
-        return c.converged, c.x[:3], found
 
-    return jax.vmap(one)(qs, p_src, p_tgt)
+    c = track_queue(qs, p_src, p_tgt, n, period, config, lanes)
+    return c.converged, c.x[:, :3], jax.vmap(attractor_at)(c)
 
 
 def tracked_attractors(
-    qs, periods, p_src, p_tgt, config: SolverConfig = DEFAULT_CONFIG, sub_batch: int = 32
+    qs, periods, p_src, p_tgt, config: SolverConfig = DEFAULT_CONFIG, lanes: int = 16, queue: int = 128
 ) -> tuple[Attractor, np.ndarray]:
     """Step 1 of ``continued_attractors``: the neighbour's orbit followed to each target.
 
     Returns ``(found, starts)``, numpy arrays: ``found`` the attractor where the orbit arrived
     stable (status OK), else status ``APERIODIC``; ``starts`` (n, 3) the state step 2 walks from,
-    the tracked state where tracking arrived, else ``qs``. Vmapped in blocks of ``sub_batch``
-    per period."""
+    the tracked state where tracking arrived, else ``qs``. Per period, queues of at most
+    ``queue`` orbits tracked ``lanes`` at a time (``continuation.track_queue``; the queue padded
+    to ``queue`` rows, so one program per period serves every group size)."""
     qs = np.asarray(qs, np.float64)
     periods = np.asarray(periods)
     n = len(qs)
     found, starts = None, qs.copy()
     for period in np.unique(periods):
         index = np.flatnonzero(periods == period)
-        for rows, padded in blocks(index, sub_batch):
+        for rows, padded in blocks(index, queue):
             take = _rows(padded)
             arrived, q_end, block = _track_batch(
                 jnp.asarray(qs[padded]),
                 jax.tree_util.tree_map(take, p_src),
                 jax.tree_util.tree_map(take, p_tgt),
+                jnp.asarray(len(rows)),  # traced: one program for every group size
                 int(period),
                 config,
+                lanes,
             )
             if found is None:
                 found = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), block)
@@ -385,9 +388,10 @@ def continued_attractors(
        tracked state where tracking arrived, else from the neighbour's state: Newton for
        period 1, then the walks from either side of it that settle to the new attractor
        (period 2P past a doubling) — a failed start is never used.
-    Vmapped in blocks of ``sub_batch`` per period, as ``attractors_batch``. (The atlas runs the
+    Tracking runs in queues per period (``tracked_attractors``), the walks in vmapped blocks of
+    ``sub_batch``, as ``attractors_batch``. (The atlas runs the
     two steps as separate tasks, so that the walks of a whole wave share blocks.)"""
-    result, starts = tracked_attractors(qs, periods, p_src, p_tgt, config, sub_batch)
+    result, starts = tracked_attractors(qs, periods, p_src, p_tgt, config)
     rest = np.flatnonzero(result.status != Status.OK)
     if len(rest):
         take = _rows(rest)

@@ -117,6 +117,20 @@ def _evaluate(x, p_from, p_to, period, config, mu_fixed=False):
     return res, jac, status, states, infos, norm
 
 
+def _going(iterations, norm, status, best, max_iter, tol):
+    """Whether Newton goes on: under ``max_iter`` iterations, the residual above ``tol``, every
+    step walked, and no divergence (the residual tenfold its best so far)."""
+    return (iterations < max_iter) & (norm > tol) & (status == Status.OK) & (norm < 10 * best)
+
+
+def _newton_step(x, x_pred, res, jac, tangent):
+    """x + dx with ``[DF; tangent] dx = -[F; tangent . (x - x_pred)]`` (a non-finite dx is not taken)."""
+    system = jnp.concatenate([jac, tangent[None]], axis=0)
+    rhs = -jnp.concatenate([res, (tangent @ (x - x_pred))[None]])
+    dx = jnp.linalg.solve(system, rhs)
+    return x + jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+
+
 def correct(
     x_pred,
     tangent,
@@ -136,17 +150,14 @@ def correct(
 
     def cond(c):
         it, x, res, jac, status, states, infos, norm, best = c
-        return (it < max_iter) & (norm > tol) & (status == Status.OK) & (norm < 10 * best)
+        return _going(it, norm, status, best, max_iter, tol)
 
     mu_fixed = tangent is None
     tangent = _fixed_mu_tangent() if mu_fixed else tangent
 
     def body(c):
         it, x, res, jac, status, states, infos, norm, best = c
-        system = jnp.concatenate([jac, tangent[None]], axis=0)
-        rhs = -jnp.concatenate([res, (tangent @ (x - x_pred))[None]])
-        dx = jnp.linalg.solve(system, rhs)
-        x = x + jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+        x = _newton_step(x, x_pred, res, jac, tangent)
         return (it + 1, x) + _evaluate(x, p_from, p_to, period, config, mu_fixed) + (jnp.minimum(best, norm),)
 
     x_pred = jnp.asarray(x_pred, jnp.float64)
@@ -184,60 +195,168 @@ def track(
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
     (``correct`` with ``tangent=None``) from a secant predictor, doubled after a quick correction
     (at most ``quick`` iterations, where each correction stops: a slower one would be refused
-    anyway) and halved after a failed one, down to ``min_step``.
+    anyway) and halved after a failed one, down to ``min_step``, for at most ``max_tries``
+    sub-steps.
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
     mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
     be followed: a fold, a failure boundary or a non-smooth switch lies in between; its
     ``jacobian``'s mu column is not computed: zero). With ``record``, ``(correction,
     TrackRecord)``: what each sub-step tried (for profiling the sub-steps; the same correction).
-    Pure, jit/vmap-able (``period`` and the settings static)."""
-    q = jnp.asarray(q, jnp.float64)
-    blank = jax.tree_util.tree_map(
-        lambda sd: jnp.zeros(sd.shape, sd.dtype),
-        jax.eval_shape(lambda: correct(jnp.zeros(4), None, p_from, p_to, period, config, tol, quick)),
-    )
+    Pure, jit/vmap-able (``period`` and the settings static). One loop, one evaluation of F per
+    iteration (``_TrackState``), so that under vmap no member waits for another's sub-step;
+    ``track_queue`` also refills a finished member's lane."""
+    machine = _TrackMachine(period, config, tol, quick, first_step, min_step, max_tries, record)
+    s = jax.lax.while_loop(lambda s: ~s.finished, lambda s: machine.tick(s, p_from, p_to), machine.start(q, p_from))
+    return (machine.result(s), s.log) if record else machine.result(s)
 
-    def cond(c):
-        mu, dmu, q, q_prev, mu_prev, tries, done, last, log = c
-        return ~done & (tries < max_tries)
 
-    def body(c):
-        mu, dmu, q, q_prev, mu_prev, tries, done, last, log = c
-        target = jnp.minimum(mu + dmu, 1.0)
-        secant = (q - q_prev) / jnp.where(mu > mu_prev, mu - mu_prev, 1.0)
-        pred = jnp.where(mu > mu_prev, q + secant * (target - mu), q)
-        new = correct(jnp.concatenate([pred, target[None]]), None, p_from, p_to, period, config, tol, quick)
-        ok = new.converged  # in at most ``quick`` iterations
-        arrived = ok & (target >= 1.0)
-        dmu_next = jnp.where(ok, 2 * dmu, dmu / 2)
-        last = jax.tree_util.tree_map(lambda a, b: jnp.where(arrived, a, b), new, last)
-        if record:
-            log = TrackRecord(
-                target=log.target.at[tries].set(target),
-                converged=log.converged.at[tries].set(ok),
-                iterations=log.iterations.at[tries].set(new.iterations),
-            )
-        return (
-            jnp.where(ok, target, mu),
-            dmu_next,
-            jnp.where(ok, new.x[:3], q),
-            jnp.where(ok, q, q_prev),
-            jnp.where(ok, mu, mu_prev),
-            tries + 1,
-            arrived | (dmu_next < min_step),
-            last,
-            log,
+def track_queue(qs, p_from, p_to, n, period: int, config: SolverConfig = DEFAULT_CONFIG, lanes: int = 16, **settings):
+    """``track`` of the first ``n`` orbits of ``qs`` (shape (N, 3); ``p_from``, ``p_to`` of batch
+    shape (N,)), ``lanes`` at a time: a lane whose orbit has finished takes the next one of the
+    queue at once, so that no lane waits for another (a vmapped ``track`` runs until its slowest
+    member has finished, every lane with it). Returns the ``Correction`` of each orbit, batch
+    shape (N,); rows from ``n`` on are zero. ``n`` may be traced: one program (N, ``lanes``,
+    ``period`` and ``settings`` static) serves every queue length up to N."""
+    machine = _TrackMachine(period, config, **settings)
+    size = qs.shape[0]
+    lanes = min(lanes, size)
+
+    def take(tree, items):  # the lanes' rows; an index past the queue reads its last row (never used)
+        return jax.tree_util.tree_map(lambda a: a[jnp.minimum(items, size - 1)], tree)
+
+    def select(mask, new, old):  # per lane
+        return jax.tree_util.tree_map(
+            lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), new, old
         )
 
-    zero = jnp.zeros((), jnp.float64)
-    log = None
-    if record:
-        log = TrackRecord(jnp.zeros(max_tries), jnp.zeros(max_tries, bool), jnp.zeros(max_tries, int))
-    start = (zero, jnp.asarray(first_step, jnp.float64), q, q, zero, 0, jnp.asarray(False), blank, log)
-    mu, _, q, _, _, _, _, last, log = jax.lax.while_loop(cond, body, start)
-    arrived = last.converged
-    out = eqx.tree_at(lambda c: c.x, last, jnp.where(arrived, last.x, jnp.concatenate([q, mu[None]])))
-    return (out, log) if record else out
+    def start(items):
+        return jax.vmap(machine.start)(take(qs, items), take(p_from, items))
+
+    def body(c):
+        s, items, queued, out = c
+        s = jax.vmap(machine.tick)(s, take(p_from, items), take(p_to, items))
+        done = s.finished & (items < n)
+        result = jax.vmap(machine.result)(s)
+        out = jax.tree_util.tree_map(lambda o, r: o.at[jnp.where(done, items, size)].set(r, mode="drop"), out, result)
+        items = jnp.where(done, queued + jnp.cumsum(done) - 1, items)
+        return select(done, start(items), s), items, queued + jnp.sum(done), out
+
+    items = jnp.arange(lanes)
+    s = start(items)
+    out = jax.tree_util.tree_map(lambda a: jnp.zeros((size,) + a.shape[1:], a.dtype), jax.vmap(machine.result)(s))
+    _, _, _, out = jax.lax.while_loop(lambda c: jnp.any(c[1] < n), body, (s, items, jnp.asarray(lanes), out))
+    return out
+
+
+class _TrackState(eqx.Module):
+    """One orbit's tracking between two evaluations of F (batched under vmap).
+
+    The sub-steps closed: ``mu`` reached, with the orbit point ``q`` there, ``mu_prev`` and
+    ``q_prev`` the sub-step before (the secant predictor), ``dmu`` the next sub-step, ``tries``
+    sub-steps made. The correction in progress: ``target`` its mu, ``x_pred`` its predictor,
+    ``current`` its last iterate (a ``Correction``), ``res`` F there, ``best`` the smallest
+    residual before it, ``going`` whether Newton goes on from it (else the next sub-step starts).
+    ``last``: the correction at mu = 1 once arrived; ``finished``: arrived, or given up."""
+
+    mu: jax.Array
+    q: jax.Array
+    mu_prev: jax.Array
+    q_prev: jax.Array
+    dmu: jax.Array
+    tries: jax.Array
+    target: jax.Array
+    x_pred: jax.Array
+    current: Correction
+    res: jax.Array
+    best: jax.Array
+    going: jax.Array
+    last: Correction
+    finished: jax.Array
+    log: TrackRecord | None
+
+
+@dataclass(frozen=True)
+class _TrackMachine:
+    """``track``'s sub-steps as a state machine, one evaluation of F per ``tick``."""
+
+    period: int
+    config: SolverConfig = DEFAULT_CONFIG
+    tol: float = 1e-10
+    quick: int = 5
+    first_step: float = 0.5
+    min_step: float = 1 / 256
+    max_tries: int = 24
+    record: bool = False
+
+    def start(self, q, p_from) -> _TrackState:
+        blank = jax.tree_util.tree_map(
+            lambda sd: jnp.zeros(sd.shape, sd.dtype),
+            jax.eval_shape(lambda: correct(jnp.zeros(4), None, p_from, p_from, self.period, self.config, self.tol)),
+        )
+        zero, q = jnp.zeros((), jnp.float64), jnp.asarray(q, jnp.float64)
+        log = None
+        if self.record:
+            n = self.max_tries
+            log = TrackRecord(jnp.zeros(n), jnp.zeros(n, bool), jnp.zeros(n, int))
+        false = jnp.asarray(False)
+        return _TrackState(
+            zero, q, zero, q, jnp.asarray(self.first_step, jnp.float64), jnp.asarray(0), zero, jnp.zeros(4),
+            blank, jnp.zeros(3), zero, false, blank, false, log,
+        )  # fmt: skip
+
+    def tick(self, s: _TrackState, p_from, p_to) -> _TrackState:
+        """The next iterate of the correction going (``correct``'s Newton step), else the next
+        sub-step's predictor, evaluated; where the correction stops there, its sub-step closes."""
+        target = jnp.where(s.going, s.target, jnp.minimum(s.mu + s.dmu, 1.0))
+        secant = (s.q - s.q_prev) / jnp.where(s.mu > s.mu_prev, s.mu - s.mu_prev, 1.0)
+        pred = jnp.concatenate([jnp.where(s.mu > s.mu_prev, s.q + secant * (target - s.mu), s.q), target[None]])
+        x_pred = jnp.where(s.going, s.x_pred, pred)
+        x = jnp.where(
+            s.going, _newton_step(s.current.x, s.x_pred, s.res, s.current.jacobian, _fixed_mu_tangent()), pred
+        )
+        res, jac, status, states, infos, norm = _evaluate(x, p_from, p_to, self.period, self.config, mu_fixed=True)
+        iterations = jnp.where(s.going, s.current.iterations + 1, 0)
+        best = jnp.where(s.going, jnp.minimum(s.best, s.current.residual), norm)
+        converged = (norm <= self.tol) & (status == Status.OK)
+        current = Correction(x, norm, converged, iterations, jac, status, states, infos)
+        going = _going(iterations, norm, status, best, self.quick, self.tol)
+
+        # The sub-step closes where its correction stopped: accepted if it converged (in at
+        # most ``quick`` iterations), and the next one doubled, else halved.
+        ok = converged
+        arrived = ok & (target >= 1.0)
+        dmu = jnp.where(ok, 2 * s.dmu, s.dmu / 2)
+        log = s.log
+        if self.record:
+            log = TrackRecord(
+                target=log.target.at[s.tries].set(target),
+                converged=log.converged.at[s.tries].set(ok),
+                iterations=log.iterations.at[s.tries].set(iterations),
+            )
+        closed = (
+            jnp.where(ok, target, s.mu),
+            jnp.where(ok, x[:3], s.q),
+            jnp.where(ok, s.mu, s.mu_prev),
+            jnp.where(ok, s.q, s.q_prev),
+            dmu,
+            s.tries + 1,
+            jax.tree_util.tree_map(lambda a, b: jnp.where(arrived, a, b), current, s.last),
+            arrived | (dmu < self.min_step) | (s.tries + 1 >= self.max_tries),
+            log,
+        )
+        kept = (s.mu, s.q, s.mu_prev, s.q_prev, s.dmu, s.tries, s.last, s.finished, s.log)
+        mu, q, mu_prev, q_prev, dmu, tries, last, finished, log = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(going, b, a), closed, kept
+        )
+        return _TrackState(
+            mu, q, mu_prev, q_prev, dmu, tries, target, x_pred, current, res, best, going, last, finished, log
+        )
+
+    def result(self, s: _TrackState) -> Correction:
+        """The correction at mu = 1 where the orbit arrived, else with ``x = (q, mu reached)``."""
+        return eqx.tree_at(
+            lambda c: c.x, s.last, jnp.where(s.last.converged, s.last.x, jnp.concatenate([s.q, s.mu[None]]))
+        )
 
 
 class TrackRecord(eqx.Module):
