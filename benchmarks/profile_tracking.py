@@ -113,7 +113,7 @@ def main():
 
     def keep_inputs(qs, p_src, p_tgt, n, period, config, lanes):
         out = run_queue(qs, p_src, p_tgt, n, period, config, lanes)
-        captured.append((qs[:n], p_src, p_tgt, int(n), period, config, lanes, np.asarray(out[0])[:n]))
+        captured.append((qs, p_src, p_tgt, int(n), period, config, lanes, np.asarray(out[0])[:n]))
         return out
 
     attractors._track_batch = keep_inputs  # looked up as a module global at each call
@@ -130,10 +130,8 @@ def main():
         if (period, config) not in recorded:
             one = lambda q, a, b, period=period, config=config: track(q, a, b, period, config, record=True)  # noqa: E731
             recorded[period, config] = jax.jit(jax.vmap(one))
-        first = lambda x, n=n: x[:n]  # noqa: E731
-        c, log = recorded[period, config](
-            jnp.asarray(qs), jax.tree_util.tree_map(first, p_src), jax.tree_util.tree_map(first, p_tgt)
-        )
+        # The whole padded queue, so that one program per period serves every queue; its first n rows.
+        c, log = jax.tree_util.tree_map(lambda x, n=n: x[:n], recorded[period, config](jnp.asarray(qs), p_src, p_tgt))
         queues.append(
             dict(
                 period=int(period),

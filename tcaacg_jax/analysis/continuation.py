@@ -178,25 +178,13 @@ def correct(
 _correct_jit = saved(eqx.filter_jit(correct))
 
 
-def track(
-    q,
-    p_from,
-    p_to,
-    period: int,
-    config: SolverConfig = DEFAULT_CONFIG,
-    tol: float = 1e-10,
-    quick: int = 5,
-    first_step: float = 0.5,
-    min_step: float = 1 / 256,
-    max_tries: int = 24,
-    record: bool = False,
-):
+def track(q, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG, **settings):
     """Natural-parameter continuation of the period-P fixed point ``q`` of ``p_from`` to
     ``p_to`` (mu from 0 to 1): sub-steps of mu, each corrected by Newton at fixed mu
     (``correct`` with ``tangent=None``) from a secant predictor, doubled after a quick correction
     (at most ``quick`` iterations, where each correction stops: a slower one would be refused
     anyway) and halved after a failed one, down to ``min_step``, for at most ``max_tries``
-    sub-steps.
+    sub-steps (``settings``: the fields of ``_TrackMachine``, with their defaults there).
     Never one bare jump: the first sub-step is ``first_step``. Returns the ``Correction`` at
     mu = 1 (``converged`` False, and ``x[3]`` the last mu reached, where the branch could not
     be followed: a fold, a failure boundary or a non-smooth switch lies in between; its
@@ -205,9 +193,9 @@ def track(
     Pure, jit/vmap-able (``period`` and the settings static). One loop, one evaluation of F per
     iteration (``_TrackState``), so that under vmap no member waits for another's sub-step;
     ``track_queue`` also refills a finished member's lane."""
-    machine = _TrackMachine(period, config, tol, quick, first_step, min_step, max_tries, record)
+    machine = _TrackMachine(period, config, **settings)
     s = jax.lax.while_loop(lambda s: ~s.finished, lambda s: machine.tick(s, p_from, p_to), machine.start(q, p_from))
-    return (machine.result(s), s.log) if record else machine.result(s)
+    return (machine.result(s), s.log) if machine.record else machine.result(s)
 
 
 def track_queue(qs, p_from, p_to, n, period: int, config: SolverConfig = DEFAULT_CONFIG, lanes: int = 16, **settings):
@@ -277,11 +265,17 @@ class _TrackState(eqx.Module):
 
 @dataclass(frozen=True)
 class _TrackMachine:
-    """``track``'s sub-steps as a state machine, one evaluation of F per ``tick``."""
+    """``track``'s sub-steps as a state machine, one evaluation of F per ``tick``.
+
+    ``tol``: the residual ``max |G^P(q) - q|`` a correction must reach. 1e-9, as the attractor
+    search's polish: at the map's default tolerances (rtol 1e-11) a 1e-10 target sits near the
+    floor the residual's rounding and step-size noise allow, so corrections stalled there until
+    ``quick`` ran out (on the 41 x 23 atlas's period-1 tracking: 561 of 769 orbits arrived at
+    1e-10 in twice the evaluations; 624 at 1e-9, the same 561 among them, within 1.3e-9)."""
 
     period: int
     config: SolverConfig = DEFAULT_CONFIG
-    tol: float = 1e-10
+    tol: float = 1e-9
     quick: int = 5
     first_step: float = 0.5
     min_step: float = 1 / 256
