@@ -119,6 +119,19 @@ def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     assert np.all(np.isfinite(np.asarray(a.q)))
 
 
+@pytest.mark.slow  # the attractor search compiled by the test above
+def test_walks_of_periods_one_and_two_in_one_block_each_get_their_own_eigenvalues(garcia_branch):
+    # No Newton (newton_iter 0), so both walk in one vmapped block: DG^P is the product of
+    # the Jacobians over the block's longest period, masked to each walker's own P.
+    slopes = np.array([0.009, 0.016])
+    qs = jnp.stack([garcia_branch[0.009].q + 1e-3, garcia_branch[0.016].q + 1e-4])
+    a = tc.attractors_batch(qs, tc.Params(**{**GARCIA, "slope": slopes}), 300, newton_iter=0)
+    assert [int(x) for x in a.period] == [1, 2]
+    assert float(a.max_abs_eig[0]) == pytest.approx(float(garcia_branch[0.009].max_abs_eig), abs=1e-6)
+    period_two = tc.fixed_point(a.q[1], garcia_at(0.016), 2)
+    assert float(a.max_abs_eig[1]) == pytest.approx(float(period_two.max_abs_eig), abs=1e-6)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     **WALKERS,

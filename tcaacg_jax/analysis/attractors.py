@@ -20,7 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from equinox.internal import unvmap_any
+from equinox.internal import unvmap_any, unvmap_max
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
@@ -166,12 +166,18 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
 
     def refine(_):
         def product_at(rows):
-            # DG^P = DG(rows[7]) ... DG(rows[8 - P]): Jacobians at 8 states, the older masked.
-            jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(rows)
-            use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
-            return jax.lax.fori_loop(
-                0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
-            )
+            # DG^P = DG(rows[7]) ... DG(rows[8 - P]), one Jacobian per iteration over the last
+            # rows of the batch's longest period (unvmapped: every member runs the same
+            # iterations, a member of a shorter period masks the older rows), so that a batch
+            # of period-1 walkers computes one Jacobian, not eight.
+            longest = unvmap_max(safe_period)
+            jacobian = jax.jacfwd(lambda q: step(q, params, config)[0])
+
+            def one(i, m):
+                row = MAX_PERIOD - longest + i
+                return jnp.where(row >= MAX_PERIOD - safe_period, jacobian(rows[row]) @ m, m)
+
+            return jax.lax.fori_loop(0, longest, one, jnp.eye(3, dtype=jnp.float64))
 
         def residual(q):
             states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
