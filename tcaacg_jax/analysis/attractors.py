@@ -10,7 +10,8 @@ JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points a
 2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
    for the last P states;
 3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P states
-   of the walk, computed for the last 8 and masked, so P need not be static;
+   of the walk, one Jacobian per state over the batch's longest period (unvmapped, so every
+   member runs the same iterations) and masked to each member's P, so P need not be static;
 4. chord-Newton steps ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)`` polish the orbit point until the
    residual is below ``tol`` (verified with P fresh steps of the map);
 5. the eigenvalues are those of ``DG^P`` computed again at the polished orbit.
@@ -243,8 +244,10 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
 
 
 def _rows(index):
-    """Take the rows ``index`` of an array (for ``jax.tree_util.tree_map`` over a batch)."""
-    return lambda x: x[index]
+    """Take the rows ``index`` of an array, on the host (for ``jax.tree_util.tree_map`` over a
+    batch): an eager gather of a JAX array is compiled anew for every batch size, and a wave's
+    batch sizes differ (3 s of an in-process 41 x 23 atlas's 58 s)."""
+    return lambda x: np.asarray(x)[index]
 
 
 @saved
@@ -288,7 +291,7 @@ def attractors_batch(
     round of ``attractor``'s walks), gathered into blocks of their own. Every stage runs in
     vmapped blocks of ``sub_batch`` points (the last one padded), so two compiled programs serve
     every batch size."""
-    qs = jnp.asarray(qs, jnp.float64)
+    qs = np.asarray(qs, np.float64)
 
     def store(result, block, out):
         for name in Attractor.__dataclass_fields__:
@@ -314,7 +317,7 @@ def attractors_batch(
             store(result, block[keep], jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(block)][keep], out))
 
     rest = np.flatnonzero(result.status != Status.OK)
-    leave(rest[np.argsort(newton.residual[rest], kind="stable")], newton, np.asarray(qs))
+    leave(rest[np.argsort(newton.residual[rest], kind="stable")], newton, qs)
     # ``_leave``'s second round, gathered into blocks of its own so that no walker that settled
     # waits for those that did not: from where they stopped, no Newton point to leave.
     again = rest[result.status[rest] == Status.APERIODIC]
