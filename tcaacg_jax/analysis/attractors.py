@@ -10,8 +10,7 @@ JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points a
 2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
    for the last P states;
 3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P states
-   of the walk, one Jacobian per state over the batch's longest period (unvmapped, so every
-   member runs the same iterations) and masked to each member's P, so P need not be static;
+   of the walk, computed for the last 8 and masked, so P need not be static;
 4. chord-Newton steps ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)`` polish the orbit point until the
    residual is below ``tol`` (verified with P fresh steps of the map);
 5. the eigenvalues are those of ``DG^P`` computed again at the polished orbit.
@@ -21,7 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from equinox.internal import unvmap_any, unvmap_max
+from equinox.internal import unvmap_any
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
@@ -167,18 +166,12 @@ def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Att
 
     def refine(_):
         def product_at(rows):
-            # DG^P = DG(rows[7]) ... DG(rows[8 - P]), one Jacobian per iteration over the last
-            # rows of the batch's longest period (unvmapped: every member runs the same
-            # iterations, a member of a shorter period masks the older rows), so that a batch
-            # of period-1 walkers computes one Jacobian, not eight.
-            longest = unvmap_max(safe_period)
-            jacobian = jax.jacfwd(lambda q: step(q, params, config)[0])
-
-            def one(i, m):
-                row = MAX_PERIOD - longest + i
-                return jnp.where(row >= MAX_PERIOD - safe_period, jacobian(rows[row]) @ m, m)
-
-            return jax.lax.fori_loop(0, longest, one, jnp.eye(3, dtype=jnp.float64))
+            # DG^P = DG(rows[7]) ... DG(rows[8 - P]): Jacobians at 8 states, the older masked.
+            jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(rows)
+            use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
+            return jax.lax.fori_loop(
+                0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
+            )
 
         def residual(q):
             states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
