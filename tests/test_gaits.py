@@ -122,7 +122,7 @@ def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
 @pytest.mark.slow  # the attractor search compiled by the test above
 def test_walks_of_periods_one_and_two_in_one_block_each_get_their_own_eigenvalues(garcia_branch):
     # No Newton (newton_iter 0), so both walk in one vmapped block: DG^P is the product of
-    # the Jacobians over the block's longest period, masked to each walker's own P.
+    # the Jacobians at the walk's last 8 states, masked to each walker's own P.
     slopes = np.array([0.009, 0.016])
     qs = jnp.stack([garcia_branch[0.009].q + 1e-3, garcia_branch[0.016].q + 1e-4])
     a = tc.attractors_batch(qs, tc.Params(**{**GARCIA, "slope": slopes}), 300, newton_iter=0)
