@@ -119,7 +119,7 @@ def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     assert np.all(np.isfinite(np.asarray(a.q)))
 
 
-@pytest.mark.slow  # the attractor search compiled by the test above
+@pytest.mark.slow  # the walks compiled by the test above, and a Newton program of its own (newton_iter 0)
 def test_walks_of_periods_one_and_two_in_one_block_each_get_their_own_eigenvalues(garcia_branch):
     # No Newton (newton_iter 0), so both walk in one vmapped block: DG^P is the product of
     # the Jacobians at the walk's last 8 states, masked to each walker's own P.

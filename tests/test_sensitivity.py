@@ -175,7 +175,7 @@ def test_flag_is_false_where_there_is_no_gait():
     assert int(stuck.reason) == Smoothness.NOT_CONVERGED and not bool(stuck.smooth)
 
 
-@pytest.mark.slow  # 85 s, most of it compiling reverse mode through the metrics: the fast tier ran 10 min 11 s with it
+@pytest.mark.slow  # 85 s, most of it compiling reverse mode through the metrics (the fast tier's 10-minute budget)
 def test_flag_is_false_where_pushoff_switches_from_single_support_to_heel_strike():
     # At r0 = 0.09 the period-1 gait continues from trig = -0.37 (pushoff in single support,
     # starting at the trigger angle) to -0.38 (spring released at heel strike): bisect for
