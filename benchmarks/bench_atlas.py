@@ -4,11 +4,12 @@ running the same search (solve_ivp map from tests/reference_scipy.py, finite-dif
 Jacobians, same tolerances), measured on a sample of the atlas's own points in the same run.
 
     python benchmarks/bench_atlas.py [--r0 0:0.16:161 --trig -0.6:0.3:91] [--workers 2]
-                                     [--sizes 32,128,512] [--scipy-points 12] [--atlas FILE.nc]
+                                     [--sizes 32,128,512] [--scipy-points 12] [--atlas FILE.nc] [--atlas-only]
 
 ``--atlas FILE.nc`` reuses a saved atlas (its wall time is then not measured) for the sample;
 ``--no-search`` times the atlas without its ``find_gait`` search (continuation only); ``--store
-DIR`` passes a chunk store to it (a killed run resumes there). It also reports the atlas's
+DIR`` passes a chunk store to it (a killed run resumes there); ``--atlas-only`` stops after the
+atlas (its time and memory: how memory grows with the grid). It also reports the atlas's
 peak memory (its process tree, sampled from /proc: ``memory.py``) and the XLA compile seconds of
 each program of a 3 x 3 atlas. What limits the figure: the waves' barriers (a wave waits for its
 slowest chunk), the lockstep of the walks' vmapped blocks (tracking's queues refill their lanes, but
@@ -204,6 +205,11 @@ def main():
     )
     ap.add_argument("--store", default=None, help="pass --store DIR to the atlas command (chunks streamed to DIR)")
     ap.add_argument("--core", type=int, default=None, help="pin the JAX and scipy rates to this core (default: lowest)")
+    ap.add_argument(
+        "--atlas-only",
+        action="store_true",
+        help="time the atlas and report its memory only (no compile times or rates)",
+    )
     args = ap.parse_args()
 
     import xarray as xr
@@ -233,6 +239,8 @@ def main():
         ds = xr.load_dataset(args.atlas)
     ok = ds["status"].values == 0
     print(f"atlas: {int(ok.sum())} of {ok.size} points walk; attempts per point {ds['attempts'].values.mean():.2f}")
+    if args.atlas_only:
+        return
 
     # The full atlas above ran on every core; the rates below are per core.
     from pinning import pin_to_one_core
