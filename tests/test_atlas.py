@@ -45,6 +45,11 @@ def test_atlas_continues_from_the_seed_and_carries_failure_codes(one_chunk, p2_g
     assert np.all(one_chunk["max_abs_eig"][ok] < 1) and np.all(one_chunk["speed"][ok] > 0.5)
 
 
+def test_the_host_holds_121_bytes_a_grid_point(one_chunk):
+    # The README's "Memory against grid size": the host's share of an atlas grows by this much a point.
+    assert sum(a.nbytes for a in one_chunk.values()) == 121 * one_chunk["status"].size
+
+
 class CountingExecutor(InProcessExecutor):
     def __init__(self):
         self.submitted = 0
