@@ -964,5 +964,15 @@ def main(argv=None):
         return 2
 
 
+def command():
+    """The ``tcaacg`` command: ``main``, then the process ends at once with its status. Python's
+    teardown (freeing every compiled program and JAX's runtime) would add 0.6-0.8 s to each
+    command and has nothing left to do: files are closed and worker pools shut down by then."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    command()

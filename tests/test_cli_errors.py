@@ -4,6 +4,7 @@ command line's and the library's Equinox setting (``EQX_ON_ERROR=nan``) is in ef
 
 import errno
 import importlib
+import json
 import os
 import re
 import subprocess
@@ -237,3 +238,17 @@ def test_importing_the_library_turns_equinox_checks_into_nans_unless_the_environ
 
     assert run() == "nan"
     assert run(EQX_ON_ERROR="raise").endswith("RuntimeError")  # the check raised
+
+
+def test_the_command_ends_with_its_status_and_its_output_complete():
+    """``tcaacg`` as a process (``cli.command``) skips Python's teardown: what it printed must
+    still arrive, through a pipe, with the status ``main`` returned (1: no gait; 2: a mistake)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a pipe is block-buffered
+    env["JAX_PLATFORMS"] = "cpu"
+    command = [sys.executable, "-m", "tcaacg_jax.cli", "walk", "--mode", "passive"]
+    done = subprocess.run([*command, "--json"], env=env, capture_output=True, text=True, check=False)
+    assert done.returncode == 1, done.stderr
+    assert json.loads(done.stdout)["status"] == "no_gait"  # nothing powers a passive walker on flat ground
+    done = subprocess.run([*command, "--q0", "1,2"], env=env, capture_output=True, text=True, check=False)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.startswith("tcaacg: error: --q0") and done.stderr.count("\n") == 1

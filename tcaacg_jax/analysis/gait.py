@@ -267,12 +267,13 @@ def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, sear
     fp = fixed_point(jnp.asarray(q, jnp.float64), params, period, config)
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
-    qs, infos = simulate(fp.q, params, period, config)
-    if period > 1 and np.max(np.abs(np.asarray(qs[period // 2]) - np.asarray(qs[0]))) <= 1e-7:
+    # On the host: indexing and means of device arrays would each compile a program of their own.
+    qs, infos = jax.tree_util.tree_map(np.asarray, simulate(fp.q, params, period, config))
+    if period > 1 and np.max(np.abs(qs[period // 2] - qs[0])) <= 1e-7:
         return describe(fp.q, params, period // 2, config, search)
-    orbit = np.asarray(qs[:period])
+    orbit = qs[:period]
     first = int(np.argmin(orbit[:, 0]))
-    classes = [PUSHOFF_CLASS_NAMES[int(c)] for c in np.asarray(infos.pushoff_class)]
+    classes = [PUSHOFF_CLASS_NAMES[int(c)] for c in infos.pushoff_class]
     classes = classes[first:] + classes[:first]
     return Gait(
         status="ok",
@@ -309,8 +310,7 @@ def find_gait(
     if float(params.energy_per_step) <= 0 and float(params.slope) <= 0:
         return Gait(status="no_gait", search="nothing powers the walker (no energy put in, no downhill slope)")
     q0 = default_start(params) if q0 is None else np.asarray(q0, np.float64)
-    qs, infos = simulate(jnp.asarray(q0), params, n_steps, config)
-    qs = np.asarray(qs)
+    qs, infos = jax.tree_util.tree_map(np.asarray, simulate(jnp.asarray(q0), params, n_steps, config))
     if int(infos.status[-1]) == Status.OK and (period := settled_period(qs, tol)):
         return describe(qs[-1], params, period, config, search="settled from the start state")
 
