@@ -4,6 +4,7 @@ and in many, resumable from its store, and failures carried as codes."""
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import P2, assert_same_atlas
@@ -80,6 +81,21 @@ def test_many_chunks_and_a_resumed_store_give_the_same_atlas(base, seeds, one_ch
     assert again.submitted == 1  # only the lost chunk is recomputed
     for out in (many, resumed):
         assert_same_atlas(out, one_chunk)
+
+
+def test_a_bridging_wave_walks_from_the_nearest_gait_without_tracking_it(base, p2_gait, tmp_path):
+    """trig = 0.6 has no gait, so the waves from the seed (index 0) stop at index 1 and never reach
+    indices 2 and 3; the bridging wave walks both from the seed's orbit (the nearest solved
+    point) at their own parameters, as ``attractors_batch`` does, with no tracking chunk."""
+    axes = {"trig": np.array([-0.25, 0.6, 0.6, -0.26])}
+    out = atlas(base, axes, {(0,): np.asarray(p2_gait.q)}, store=tmp_path, search=False)
+    ok = out["status"] == tc.Status.OK
+    assert ok.tolist() == [True, False, False, True] and out["attempts"][3] == 1
+    kinds = {f.name.split("-")[-1].rstrip("0123456789.npz") for f in tmp_path.glob("*-wave0002-*.npz")}
+    assert kinds == {"settle"}  # wave 0: the seed, wave 1: index 1, wave 2: the bridging wave
+    walked = tc.attractors_batch(jnp.asarray(p2_gait.q)[None], base.replace(trig=jnp.array([-0.26])), 120)
+    assert int(walked.status[0]) == tc.Status.OK and int(walked.period[0]) == out["period"][3]
+    np.testing.assert_allclose(out["q"][3], np.asarray(walked.q[0]), atol=1e-9)
 
 
 @pytest.mark.slow

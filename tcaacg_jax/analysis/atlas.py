@@ -7,10 +7,12 @@ point in as many parameter sub-steps as it needs (``attractors.continued_attract
 the orbit arrives stable it is the attractor; where it lost stability on the way (a
 period-doubling band) or could not be followed, walks from the tracked state find the new
 attractor. A point that failed from one neighbour is tried once more from another. When the
-waves stop, the points no wave reached are tried from the nearest solved point (a bridging
-wave, across bands without gaits); when those stop too, ``find_gait`` (what ``tcaacg walk``
-does) searches every point still without a gait (``search=True``), and the waves go on from
-what it found. Only solved points are ever continued from: a failure's state is never used.
+waves stop, the points no wave reached walk from the orbit of the nearest solved point (a
+bridging wave, across bands without gaits: a walker started in the nearest gait; its orbit is
+not followed there, since the band between has no orbit to follow); when those stop too,
+``find_gait`` (what ``tcaacg walk`` does) searches every point still without a gait
+(``search=True``), and the waves go on from what it found. Only solved points are ever
+continued from: a failure's state is never used.
 
 A wave runs in two steps, each cut into chunks of at most ``chunk_size`` points, and into at
 least ``workers`` chunks when it has enough points (continuation waves are often smaller than a
@@ -18,7 +20,8 @@ chunk): first every orbit is tracked (``attractors.tracked_attractors``), chunke
 of the orbit, longest first (tracking a period-P orbit costs P maps per Newton iteration, so
 the long periods held up whole waves while the other workers idled), then the points where it
 did not arrive stable walk (``attractors_batch``), chunked afresh, so that the walks of the
-whole wave share vmapped blocks and workers. Each chunk is one task submitted to
+whole wave share vmapped blocks and workers (a bridging wave has the second step only). Each
+chunk is one task submitted to
 a ``concurrent.futures.Executor`` (in-process by default). With
 ``store=DIR`` each finished chunk is written to ``DIR`` as it completes (atomically, with a
 checksum: ``store.py``), and a rerun with the same grid and store loads finished chunks instead
@@ -245,8 +248,9 @@ def atlas(
                 result[name][ij] = out[name][k]
 
     def run_wave(wave, starts, kind):
-        """``starts``: {target index: source index, or None for a seed} (kind "continue"), or
-        {target index: None} (kind "search")."""
+        """``starts``: {target index: source index, or None for a seed} (kinds "continue" and
+        "bridge": the latter walks from the source's orbit without tracking it), or {target
+        index: None} (kind "search")."""
         nonlocal to_search
         if kind == "search":
 
@@ -291,7 +295,12 @@ def atlas(
             for k, ij in enumerate(chunk):
                 keep(ij, out, k)
 
-        run_chunks(wave, "track", by_period, track_inputs, merge_track)
+        if kind == "bridge":
+            for ij in order:
+                attempts[ij] += 1
+                untracked[ij] = np.array(source(ij)[0])
+        else:
+            run_chunks(wave, "track", by_period, track_inputs, merge_track)
         if untracked:
             rest = [ij for ij in order if ij in untracked]
             run_chunks(
@@ -321,10 +330,13 @@ def atlas(
         solved = np.argwhere(result["status"] == Status.OK)
         untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
         if untried and len(solved):
-            # A bridging wave: every point no wave reached, from the nearest solved point; the
-            # waves then go on from what it solved (regions cut off by a band without gaits).
+            # A bridging wave: every point no wave reached walks from the nearest solved point's
+            # orbit; the waves then go on from what it solved (regions cut off by a band without
+            # gaits). Tracking those orbits across the band failed at every one of the paper
+            # grid's 4,428 such points and took 42 % of its atlas (README, "Gait atlas throughput").
             for ij in untried:
                 starts[ij] = tuple(solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))])
+            kind = "bridge"
         elif untried:
             # No gait anywhere yet, so nothing to continue from: every point no wave reached
             # walks from the state of the nearest seed, and so gets a code of its own.
