@@ -2,6 +2,7 @@
 and in many, resumable from its store, and failures carried as codes."""
 
 import json
+import re
 
 import jax
 import jax.numpy as jnp
@@ -91,7 +92,7 @@ def test_a_bridging_wave_walks_from_the_nearest_gait_without_tracking_it(base, p
     out = atlas(base, axes, {(0,): np.asarray(p2_gait.q)}, store=tmp_path, search=False)
     ok = out["status"] == tc.Status.OK
     assert ok.tolist() == [True, False, False, True] and out["attempts"][3] == 1
-    kinds = {f.name.split("-")[-1].rstrip("0123456789.npz") for f in tmp_path.glob("*-wave0002-*.npz")}
+    kinds = {re.fullmatch(r".*-wave0002-([a-z]+)\d+\.npz", f.name)[1] for f in tmp_path.glob("*-wave0002-*.npz")}
     assert kinds == {"settle"}  # wave 0: the seed, wave 1: index 1, wave 2: the bridging wave
     walked = tc.attractors_batch(jnp.asarray(p2_gait.q)[None], base.replace(trig=jnp.array([-0.26])), 120)
     assert int(walked.status[0]) == tc.Status.OK and int(walked.period[0]) == out["period"][3]

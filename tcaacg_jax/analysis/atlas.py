@@ -333,7 +333,7 @@ def atlas(
             # A bridging wave: every point no wave reached walks from the nearest solved point's
             # orbit; the waves then go on from what it solved (regions cut off by a band without
             # gaits). Tracking those orbits across the band failed at every one of the paper
-            # grid's 4,428 such points and took 42 % of its atlas (README, "Gait atlas throughput").
+            # grid's 4,428 such points and took 42 % of its atlas (README, "Atlas throughput").
             for ij in untried:
                 starts[ij] = tuple(solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))])
             kind = "bridge"
