@@ -3,9 +3,11 @@
     python benchmarks/profile_atlas.py [--r0 0:0.16:41] [--trig -0.6:0.3:23] [--k 100] [--out FILE.nc]
 
 Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search) and times every
-call of the three programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
-neighbour's orbit followed to each point, ``continuation.track_queue``), ``_newton_batch`` and
-``_leave_batch`` (step 2, ``attractors_batch``: Newton for period 1, then the walks). The first
+call of the programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
+neighbour's orbit followed to each point, ``continuation.track_queue``), then step 2,
+``attractors_batch``: ``_linearised_steps`` (a step and its Jacobian: Newton's passes, the walks'
+starts and DG^P), ``_walks`` (the walks and the polish's steps) and the small linear-algebra
+programs between them. The first
 call of each program is reported apart (it loads or compiles it); later first calls of the same
 program at another period (tracking compiles one program per period) are not told apart, so
 run it twice with the same ``TCAACG_CACHE`` and read the second, warm, run. The rest of the wall
@@ -20,7 +22,17 @@ import time
 
 import numpy as np
 
-PROGRAMS = ("_track_batch", "_newton_batch", "_leave_batch")
+PROGRAMS = (
+    "_track_batch",
+    "_walks",
+    "_linearised_steps",
+    "_newton_passes",
+    "_newton_results",
+    "_leave_starts",
+    "_products",
+    "_chord_steps",
+    "_orbit_attractors",
+)
 
 
 def axis(text):

@@ -125,6 +125,33 @@ def test_a_store_made_without_the_search_resumes_into_it(base, seeds, tmp_path):
     assert_same_atlas(resumed, atlas(base, AXES, seeds, chunk_size=4, search=True))
 
 
+def test_the_searchs_newton_from_the_host_takes_the_steps_of_fixed_point(base, p2_gait):
+    """``attractors_batch`` runs ``fixed_point``'s passes from the host, a step only for the
+    iterations still running: from a start on the gait, near it, on its unstable twin's side and
+    on a fall, the same iterations as ``fixed_point`` itself, the same points and eigenvalues to
+    the map's own precision (G^P evaluated in another compiled program differs by about 3e-11
+    here: the step size controller's decisions move with the last bits), and Newton's point as
+    the attractor exactly where it is a stable gait."""
+    from tcaacg_jax.analysis.attractors import _newton
+    from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
+
+    starts = np.asarray(p2_gait.q) + np.array([[0.0, 0, 0], [1e-3, 0, 0], [0.01, -0.005, 0.02], [-2.5, 0.0, 0.0]])
+    walkers = base.replace(r0=jnp.full(len(starts), P2["r0"]))
+    newton, first = _newton(starts, walkers, DEFAULT_CONFIG, 1e-9, 30, 32)
+    for i, q0 in enumerate(starts):
+        one = tc.fixed_point(jnp.asarray(q0), base)
+        assert newton.iterations[i] == one.iterations and newton.status[i] == one.status
+        assert newton.converged[i] == one.converged
+        np.testing.assert_allclose(newton.q[i], one.q, rtol=0, atol=1e-9)
+        if one.converged:
+            np.testing.assert_allclose(newton.eigenvalues[i], one.eigenvalues, rtol=0, atol=1e-7)
+    assert list(newton.converged) == [True, True, True, False]
+    assert float(newton.max_abs_eig[2]) > 1  # the saddle beside the gait (docs/model.md, "Finding gaits")
+    assert [int(s) for s in first.status] == [tc.Status.OK] * 2 + [tc.Status.APERIODIC] * 2
+    _, info = tc.poincare_map(jnp.asarray(newton.q[0]), base)
+    assert float(first.speed[0]) == pytest.approx(float(info.speed), rel=1e-9)
+
+
 def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compression(base):
     """Four walkers, theta_trig -0.6 to 0.26 rad, tracked from r0 0.012 to 0.008 m in one
     vmapped block (the gait there does not depend on the trigger: it moves from theta_s' 0.336
@@ -240,14 +267,16 @@ def test_paper_numbers_and_the_breakdown_read_the_atlas_by_the_papers_definition
 def test_atlas_of_random_grids_gives_every_point_a_code_and_finite_values(base, seeds, one_chunk, r0, trig):
     """2 x 2 grids anywhere in the valid ranges, seeded with p2's gait (mostly not a gait there),
     run through the module's compiled programs: every point is computed and has a status code;
-    a point with a gait has a period of 1, 2, 4 or 8 and is stable; every variable is finite
-    except ``max_abs_eig`` and ``residual``, which may be inf where there is no gait."""
+    a point with a gait has a period of 1, 2, 4 or 8 and is an orbit to 1e-9 (stable, or an
+    unstable one that a walk passed close to: r0 0.116, trig -0.443 gives one of period 8 with
+    |lambda| 2.3); every variable is finite except ``max_abs_eig`` and ``residual``, which may be
+    inf where there is no gait."""
     axes = {"r0": np.sort(np.array(r0)), "trig": np.sort(np.array(trig))}
     out = atlas(base, axes, {(0, 0): seeds[(1, 1)]}, chunk_size=16, search=False)
     status = out["status"]
     assert np.all((status >= 0) & (status < len(tc.STATUS_NAMES)))
     ok = status == tc.Status.OK
-    assert np.all(np.isin(out["period"][ok], [1, 2, 4, 8])) and np.all(out["max_abs_eig"][ok] < 1)
+    assert np.all(np.isin(out["period"][ok], [1, 2, 4, 8])) and np.all(out["residual"][ok] <= 1e-9)
     for name, value in out.items():
         if name in ("max_abs_eig", "residual"):
             assert np.all(np.isfinite(value[ok])), name

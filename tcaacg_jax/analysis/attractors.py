@@ -1,33 +1,34 @@
-"""Attractor search from one start, fully vectorisable: walk, detect the period, refine.
+"""Attractor search: Newton, then walks from either side of its point, period detection, polish.
 
 The paper builds its S_1, S_2, S_4, S_8 sets this way: iterate the map from a start, see which
-period the walk settles to, and measure that gait. Here every step of that is a fixed-shape
-JAX computation, so ``jax.vmap(attractor)`` runs it over many parameter points at once:
-
-1. walk ``n_iter`` steps, from both sides of Newton's period-1 fixed point near the start
-   (see ``attractor``), and once more from where a walk stopped that still walks but has not
-   settled;
-2. the period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <= detect_tol``
-   for the last P states;
-3. ``DG^P`` is the product of the map's Jacobians (forward-mode autodiff) at the last P states
-   of the walk, computed for the last 8 and masked, so P need not be static;
-4. chord-Newton steps ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)`` polish the orbit point until the
-   residual is below ``tol`` (verified with P fresh steps of the map);
-5. the eigenvalues are those of ``DG^P`` computed again at the polished orbit.
+period the walk settles to, and measure that gait. ``attractors_batch`` does that for many
+walkers at once (the steps are in its docstring), ``attractor`` for one. The search runs on the
+host as a sequence of small compiled programs (``_newton_batch``, ``_jacobians``, ``_walks`` and
+a few linear-algebra steps), each vmapped over fixed-size blocks, so that each stage runs only
+for the walkers that need it; ``tracked_attractors`` and ``continued_attractors`` start it from
+a neighbour's orbit followed in the parameters (the atlas).
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from equinox.internal import unvmap_any
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
-from .gait import PERIODS, fixed_point, walk_tail
+from .gait import (
+    PERIODS,
+    newton_next_point,
+    newton_pass,
+    newton_result,
+    newton_running,
+    newton_start,
+    newton_trial,
+    walk_tail,
+)
 
 MAX_PERIOD = PERIODS[-1]
 
@@ -87,8 +88,6 @@ def _orbit_attractor(ok, status, period, q, eigenvalues, residual, infos, first)
     )
 
 
-@saved
-@eqx.filter_jit
 def attractor(
     q0,
     params,
@@ -99,141 +98,46 @@ def attractor(
     newton_iter: int = 8,
     config: SolverConfig = DEFAULT_CONFIG,
 ) -> Attractor:
-    """The attractor near ``q0``: walk, detect the period the walk settles to, refine it.
+    """The attractor near ``q0`` (shape (3,)) of one walker: ``attractors_batch`` of one row.
 
-    Basins are small and stable gaits come with an unstable twin nearby (docs/model.md, "Finding gaits"), so a
-    neighbouring grid point's gait is a good Newton start but often not inside the basin.
-    Newton's period-1 fixed point from ``q0`` (when it converges, else ``q0``) is therefore
-    left along its least stable eigenvector both ways (1e-4): from a saddle one side leads to
-    the stable gait, the other usually to a fall. The first of the two walks that settles is
-    returned (a stable one first); where neither has settled after ``n_iter`` steps but both
-    walk, they go on for up to ``n_iter`` more. Jitted: called eagerly, its loops would compile at every call."""
-    q0 = jnp.asarray(q0, jnp.float64)
-    newton = fixed_point(q0, params, 1, config, tol=tol, max_iter=newton_iter)
-    return _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config)
-
-
-def _leave(newton, q0, params, n_iter, detect_tol, tol, newton_steps, config, rounds: int = 2) -> Attractor:
-    """The two walks of ``attractor`` from either side of Newton's point ``newton``; where
-    neither settles within ``n_iter`` steps but both still walk (``APERIODIC``: near a period
-    doubling |lambda| is close to 1 and a walk settles slowly), the two walks again, from where
-    the one reported stopped, up to ``rounds`` rounds in all. The code stays ``APERIODIC``
-    unless a later round finds a gait."""
-
-    def walks(centre):
-        jac = jax.jacfwd(lambda q: step(q, params, config)[0])(centre)
-        values, vectors = jnp.linalg.eig(jac)
-        v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
-        v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
-        starts = jnp.stack([centre + 1e-4 * v, centre - 1e-4 * v])
-        both = jax.vmap(lambda s: _settle(s, params, n_iter, detect_tol, tol, newton_steps, config))(starts)
-        ok = both.status == Status.OK
-        stable = ok & (both.max_abs_eig < 1)
-        pick = jnp.where(stable[0], 0, jnp.where(stable[1], 1, jnp.where(ok[0], 0, jnp.where(ok[1], 1, 0))))
-        return jax.tree_util.tree_map(lambda x: x[pick], both)
-
-    def walk_on(carry):
-        rounds, found = carry
-        again = walks(jnp.where(rounds == 0, jnp.where(newton.converged, newton.q, q0), found.q))
-        take = (rounds == 0) | (again.status == Status.OK)
-        return rounds + 1, jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), again, found)
-
-    # One copy of the walks in the compiled program; under vmap the loop runs a second round
-    # only for a batch that holds an unsettled walker.
-    blank = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(walks, q0))
-    unsettled = lambda carry: (carry[0] == 0) | ((carry[0] < rounds) & (carry[1].status == Status.APERIODIC))  # noqa: E731
-    return jax.lax.while_loop(unsettled, walk_on, (0, blank))[1]
+    Basins are small and stable gaits come with an unstable twin nearby (docs/model.md, "Finding
+    gaits"), so a neighbouring grid point's gait is a good Newton start but often not inside the
+    basin. Newton's period-1 fixed point from ``q0`` is the attractor when it is stable;
+    otherwise (or when Newton does not converge: then from ``q0``) the point is left along its
+    least stable eigenvector both ways (1e-4): from a saddle one side leads to the stable gait,
+    the other usually to a fall. The first of the two walks that settles is returned (a stable
+    one first); where neither has settled after ``n_iter`` steps but both walk, they go on from
+    where the one reported stopped for up to ``n_iter`` more. Runs on the host, composing
+    compiled programs (see ``attractors_batch``): not for use inside ``jit`` or ``vmap``."""
+    one = attractors_batch(
+        np.asarray(q0, np.float64)[None],
+        jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], params),
+        n_iter,
+        config,
+        detect_tol=detect_tol,
+        tol=tol,
+        newton_steps=newton_steps,
+        newton_iter=newton_iter,
+    )
+    return jax.tree_util.tree_map(lambda x: x[0], one)
 
 
-def _stable_period_one(newton, params, config) -> Attractor:
+def _stable_period_one(newton, info) -> Attractor:
     """Newton's point as the attractor when it is a stable period-1 gait (status OK), else
-    status APERIODIC: then the walks of ``attractor`` must decide."""
-    _, info, _ = step(newton.q, params, config)
+    status APERIODIC: then the walks of ``attractor`` must decide. ``info``: the step from it."""
     ok = newton.converged & (newton.max_abs_eig < 1) & (info.status == Status.OK)
     status = jnp.where(ok, Status.OK, Status.APERIODIC)
     infos = jax.tree_util.tree_map(lambda x: x[None], info)
     return _orbit_attractor(ok, status, jnp.asarray(1), newton.q, newton.eigenvalues, newton.residual, infos, 0)
 
 
-def _settle(start, params, n_iter, detect_tol, tol, newton_steps, config) -> Attractor:
-    """Walk from ``start``, detect the period the walk settles to, and refine that orbit."""
-    tail, _, walk_status = walk_tail(start, params, n_iter, config, 2 * MAX_PERIOD + 1)  # q_{n-16} .. q_n
-    walked = walk_status == Status.OK
-    errors = jnp.stack([jnp.max(jnp.abs(tail[-period:] - tail[-2 * period : -period])) for period in PERIODS])
-    settled = errors <= detect_tol
-    period = jnp.where(walked & jnp.any(settled), jnp.asarray(PERIODS)[jnp.argmax(settled)], 0)
-    safe_period = jnp.maximum(period, 1)
+# ----- the walks, as a few small compiled programs composed on the host ------------------------
+# Each program below holds at most one copy of the map's step: one compiled program holding the
+# whole search (the walk, the Jacobians by forward mode, the polish) compiled its four copies of
+# the step for 110-130 s. The host also gathers the walkers each stage needs (only the walks that
+# settled are refined) instead of running every stage in lockstep over the whole block.
 
-    def refine(_):
-        def product_at(rows):
-            # DG^P = DG(rows[7]) ... DG(rows[8 - P]): Jacobians at 8 states, the older masked.
-            jacobians = jax.vmap(jax.jacfwd(lambda q: step(q, params, config)[0]))(rows)
-            use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - safe_period
-            return jax.lax.fori_loop(
-                0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacobians[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
-            )
-
-        def residual(q):
-            states, step_infos, status = walk_tail(q, params, safe_period, config, MAX_PERIOD)
-            return states[-1] - q, states, step_infos, status
-
-        def polish(chord):
-            def one(i, carry):
-                # One residual per pass, the last pass only measuring: one copy of the orbit's
-                # steps in the compiled program instead of two.
-                q = carry[0]
-                res, states, step_infos, status = residual(q)
-                dq = jnp.linalg.solve(chord, -res)
-                move = (i < newton_steps) & (status == Status.OK) & jnp.all(jnp.isfinite(dq))
-                return jnp.where(move, q + dq, q), res, states, step_infos, status
-
-            start = tail[-1 - safe_period]
-            zeros = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(residual, start))
-            return jax.lax.fori_loop(0, newton_steps + 1, one, (start, *zeros))
-
-        def orbit_rows(polished):
-            # The orbit: q_ref and the states after its first P - 1 steps (``states`` holds the
-            # last 8 states of the P steps, so the orbit's rows end at index 8 - 1 - 1).
-            q_ref, _, states, _, _ = polished
-            return jnp.concatenate([q_ref[None], jnp.roll(states, safe_period, axis=0)[: MAX_PERIOD - 1]])
-
-        def one_round(r, carry):
-            # Round 0: the Jacobians at the walk's last P states, the chord of the polish;
-            # round 1: at the polished orbit, for its eigenvalues (the walk settled only to
-            # ``detect_tol``: |lambda| was 2.5e-4 off at r0 0.067, trig -0.54). One copy of each
-            # in the program; ``polished[4]`` is the status of its orbit.
-            rows, polished, _ = carry
-            product = product_at(rows)
-            polished = jax.lax.cond(r == 0, lambda: polish(product - jnp.eye(3)), lambda: polished)
-            walks = polished[4] == Status.OK
-            # The orbit's P points in the rows the mask uses (the last P), oldest first.
-            rows = jnp.where(walks, jnp.roll(orbit_rows(polished), MAX_PERIOD - safe_period, axis=0), rows)
-            return rows, polished, product
-
-        first_rows = tail[-MAX_PERIOD - 1 : -1]
-        zeros = jax.tree_util.tree_map(
-            lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(polish, jnp.eye(3, dtype=jnp.float64))
-        )
-        _, polished, product = jax.lax.fori_loop(0, 2, one_round, (first_rows, zeros, jnp.eye(3, dtype=jnp.float64)))
-        q_ref, res, _, step_infos, status = polished
-        res_norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
-        return q_ref, res_norm, orbit_rows(polished), step_infos, product
-
-    def skip(_):
-        shapes = jax.eval_shape(refine, None)
-        return jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-
-    # Under vmap a cond runs both branches, unless no walker of the batch needs refining.
-    q_ref, res_norm, orbit, step_infos, product = jax.lax.cond(unvmap_any(period > 0), refine, skip, None)
-    res_norm = jnp.where(period > 0, res_norm, jnp.inf)
-
-    # Report the orbit point with the smallest theta_s' and per-step averages over the P steps.
-    in_orbit = jnp.arange(MAX_PERIOD) < safe_period
-    first = jnp.argmin(jnp.where(in_orbit, orbit[:, 0], jnp.inf))
-    ok = (period > 0) & (res_norm <= tol)
-    status = jnp.where(~walked, walk_status, jnp.where(ok, Status.OK, Status.APERIODIC))
-    q = jnp.where(ok, orbit[first], jnp.where(jnp.isfinite(tail[-1]), tail[-1], 0.0))
-    return _orbit_attractor(ok, status, period, q, jnp.linalg.eigvals(product), res_norm, step_infos, first)
+TAIL = 2 * MAX_PERIOD + 1  # states a walk keeps: the last 2 x 8 + 1 decide its period
 
 
 def _rows(index):
@@ -243,23 +147,251 @@ def _rows(index):
     return lambda x: np.asarray(x)[index]
 
 
+def _assign(whole, rows, part):
+    """``whole[rows] = part`` leaf by leaf, for pytrees of numpy arrays of one structure."""
+    for w, p in zip(jax.tree_util.tree_leaves(whole), jax.tree_util.tree_leaves(part)):
+        w[rows] = p
+
+
+def _in_blocks(program, size, batched, *static):
+    """``program(*block, *static)`` over the rows of the tuple ``batched`` (pytrees whose leaves
+    share a leading axis) in blocks of exactly ``size`` rows (``hybrid.blocks``): one compiled
+    shape for any count. Returns the outputs' rows joined, as numpy."""
+    count = len(jax.tree_util.tree_leaves(batched)[0])
+    parts = []
+    for rows, padded in blocks(np.arange(count), size):
+        out = program(*jax.tree_util.tree_map(_rows(padded), batched), *static)
+        parts.append(jax.tree_util.tree_map(lambda x, n=len(rows): np.asarray(x)[:n], out))
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
+
+
 @saved
 @eqx.filter_jit
-def _newton_batch(qs, params, config, tol, newton_iter):
+def _linearised_steps(qs, params, config):
+    """One step of the map from each row of ``qs`` (n, 3) for the walkers ``params`` (batch
+    (n,)), with its Jacobian by forward mode: ``(G(q) (n, 3), StepInfo (n,), DG(q) (n, 3, 3))``.
+    The one program of the search that differentiates the map (Newton, the walks' starts, DG^P)."""
+
     def one(q, p):
-        newton = fixed_point(q, p, 1, config, tol=tol, max_iter=newton_iter)
-        return newton, _stable_period_one(newton, p, config)
+        def f(q):
+            q_next, info, _ = step(q, p, config)
+            return q_next, (q_next, info)
+
+        jac, (q_next, info) = jax.jacfwd(f, has_aux=True)(q)
+        return q_next, info, jac
 
     return jax.vmap(one)(qs, params)
 
 
+def _jacobians(qs, params, config, size):
+    """``DG(q)`` at each row of ``qs`` (n, 3): (n, 3, 3)."""
+    return _in_blocks(_linearised_steps, size, (qs, params), config)[2]
+
+
 @saved
 @eqx.filter_jit
-def _leave_batch(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config):
-    """One round of ``_leave``'s walks per walker (``attractors_batch`` runs the second)."""
-    return jax.vmap(lambda n, q, p: _leave(n, q, p, n_iter, detect_tol, tol, newton_steps, config, rounds=1))(
-        newton, qs, params
+def _walks(qs, params, n_steps, config):
+    """``walk_tail`` of ``n_steps[i]`` steps from each row of ``qs`` (n, 3), the last ``TAIL``
+    states kept: ``(states (n, TAIL, 3), infos (n, TAIL), status (n,))``."""
+    return jax.vmap(lambda q, p, n: walk_tail(q, p, n, config, TAIL))(qs, params, n_steps)
+
+
+@saved
+@eqx.filter_jit
+def _leave_starts(jacobians, centres):
+    """The two starts ``centre +- 1e-4 v`` per row, ``v`` the unit eigenvector of ``DG(centre)``
+    of the largest modulus ([1, 0, 0] where it is not finite): shape (n, 2, 3)."""
+
+    def one(jac, centre):
+        values, vectors = jnp.linalg.eig(jac)
+        v = jnp.real(vectors[:, jnp.argmax(jnp.abs(values))])
+        v = jnp.where(jnp.all(jnp.isfinite(v)), v / jnp.maximum(jnp.linalg.norm(v), 1e-300), jnp.array([1.0, 0.0, 0.0]))
+        return jnp.stack([centre + 1e-4 * v, centre - 1e-4 * v])
+
+    return jax.vmap(one)(jacobians, centres)
+
+
+@saved
+@eqx.filter_jit
+def _products(jacobians, periods):
+    """``DG^P = DG(rows[7]) ... DG(rows[8 - P])`` from the Jacobians at 8 rows (n, 8, 3, 3), the
+    older rows masked, so that P (``periods``, (n,)) need not be static: shape (n, 3, 3)."""
+
+    def one(jacs, period):
+        use = jnp.arange(MAX_PERIOD) >= MAX_PERIOD - period
+        return jax.lax.fori_loop(
+            0, MAX_PERIOD, lambda i, m: jnp.where(use[i], jacs[i] @ m, m), jnp.eye(3, dtype=jnp.float64)
+        )
+
+    return jax.vmap(one)(jacobians, periods)
+
+
+@saved
+@eqx.filter_jit
+def _chord_steps(chords, qs, residuals, move):
+    """One chord-Newton step ``q - chord^{-1} residual`` per row where ``move`` and the step is
+    finite, else ``q``."""
+    dq = jax.vmap(jnp.linalg.solve)(chords, -residuals)
+    move = move & jnp.all(jnp.isfinite(dq), axis=1)
+    return jnp.where(move[:, None], qs + dq, qs)
+
+
+@saved
+@eqx.filter_jit
+def _orbit_attractors(ok, status, period, q, product, residual, infos, first):
+    """``_orbit_attractor`` per row, the eigenvalues those of ``product`` (DG^P)."""
+    return jax.vmap(lambda ok, s, p, q, m, r, i, f: _orbit_attractor(ok, s, p, q, jnp.linalg.eigvals(m), r, i, f))(
+        ok, status, period, q, product, residual, infos, first
     )
+
+
+def _roll_rows(x, shift):
+    """``jnp.roll(x[i], shift[i], axis=0)`` for each row i of ``x`` (n, 8, ...)."""
+    index = (np.arange(x.shape[1])[None] - shift[:, None]) % x.shape[1]
+    return np.take_along_axis(x, index.reshape(index.shape + (1,) * (x.ndim - 2)), axis=1)
+
+
+def _leave(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config, size) -> Attractor:
+    """One round of ``attractor``'s two walks at each row (numpy leaves): from either side of
+    Newton's point ``newton.q`` where it converged, else of ``qs``; the walk that settles
+    reported, a stable one first. Programs run in blocks of ``size`` rows, the walks in blocks of
+    ``2 size``."""
+    count = len(qs)
+    centres = np.where(np.asarray(newton.converged)[:, None], np.asarray(newton.q), qs)
+    jacobians = _jacobians(centres, params, config, size)
+    starts = _in_blocks(_leave_starts, size, (jacobians, centres)).reshape(2 * count, 3)
+    # The two walks of a walker side by side, so that a block of walks holds those of ``size`` walkers.
+    both = _settle(
+        starts,
+        jax.tree_util.tree_map(_rows(np.repeat(np.arange(count), 2)), params),
+        n_iter,
+        detect_tol,
+        tol,
+        newton_steps,
+        config,
+        size,
+    )
+    both = jax.tree_util.tree_map(lambda x: x.reshape((count, 2) + x.shape[1:]), both)
+    ok = both.status == Status.OK
+    stable = ok & (both.max_abs_eig < 1)
+    pick = np.where(stable[:, 0], 0, np.where(stable[:, 1], 1, np.where(ok[:, 0], 0, np.where(ok[:, 1], 1, 0))))
+    return jax.tree_util.tree_map(lambda x: x[np.arange(count), pick], both)
+
+
+def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size) -> Attractor:
+    """Walk ``n_iter`` steps from each row of ``starts`` (n, 3), detect the period each walk
+    settles to, and refine those orbits (``_refine``)."""
+    count = len(starts)
+    tail, infos, walk_status = _in_blocks(_walks, 2 * size, (starts, params, np.full(count, n_iter)), config)
+    walked = walk_status == Status.OK
+    errors = np.stack([np.max(np.abs(tail[:, -p:] - tail[:, -2 * p : -p]), axis=(1, 2)) for p in PERIODS], axis=1)
+    settled = errors <= detect_tol
+    period = np.where(walked & settled.any(axis=1), np.asarray(PERIODS)[np.argmax(settled, axis=1)], 0)
+
+    # Walks that did not settle are reported as they stopped: nothing of the refinement is used.
+    orbit = np.zeros((count, MAX_PERIOD, 3))
+    orbit_infos = jax.tree_util.tree_map(lambda x: np.zeros_like(x[:, :MAX_PERIOD]), infos)
+    product = np.zeros((count, 3, 3))
+    res_norm = np.full(count, np.inf)
+    refine = np.flatnonzero(period > 0)
+    if len(refine):
+        parts = _refine(
+            tail[refine], period[refine], jax.tree_util.tree_map(_rows(refine), params), newton_steps, config, size
+        )
+        _assign((orbit, orbit_infos, product, res_norm), refine, parts)
+
+    # Report the orbit point with the smallest theta_s' and per-step averages over the P steps.
+    in_orbit = np.arange(MAX_PERIOD)[None] < np.maximum(period, 1)[:, None]
+    first = np.argmin(np.where(in_orbit, orbit[:, :, 0], np.inf), axis=1)
+    ok = (period > 0) & (res_norm <= tol)
+    status = np.where(~walked, walk_status, np.where(ok, Status.OK, Status.APERIODIC))
+    last = tail[:, -1]
+    q = np.where(ok[:, None], orbit[np.arange(count), first], np.where(np.isfinite(last), last, 0.0))
+    batched = (ok, status, period, q, product, res_norm, orbit_infos, first)
+    return _in_blocks(_orbit_attractors, size, batched)
+
+
+def _refine(tail, period, params, newton_steps, config, size):
+    """The period-P orbits (``period`` (n,)) that the walks ``tail`` (n, TAIL, 3) settled to,
+    polished by chord-Newton: ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)`` with ``DG^P`` the product
+    of the Jacobians at the walk's last P states, ``newton_steps`` times, each residual measured
+    by P fresh steps of the map. Returns ``(orbit (n, 8, 3), infos (n, 8), DG^P at the polished
+    orbit (n, 3, 3), residual max-norm (n,), inf where its steps fail)``; ``orbit`` holds the
+    polished point and the states after its first P - 1 steps."""
+    count = len(tail)
+
+    def product_at(rows):
+        # The Jacobians at 8 states of each orbit: 8 rows of the Jacobian program per orbit.
+        at = jax.tree_util.tree_map(_rows(np.repeat(np.arange(count), MAX_PERIOD)), params)
+        jacobians = _jacobians(rows.reshape(-1, 3), at, config, size)
+        return _in_blocks(_products, size, (jacobians.reshape(count, MAX_PERIOD, 3, 3), period))
+
+    rows = tail[:, -MAX_PERIOD - 1 : -1]
+    chords = product_at(rows) - np.eye(3)
+    q = tail[np.arange(count), -1 - period]
+    for i in range(newton_steps + 1):  # the last pass only measures
+        states, infos, status = _in_blocks(_walks, 2 * size, (q, params, period), config)
+        states = states[:, -MAX_PERIOD:]  # the 8 states of a walk of P <= 8 steps, q repeated before them
+        residuals = states[:, -1] - q
+        if i < newton_steps:
+            q = _in_blocks(_chord_steps, size, (chords, q, residuals, status == Status.OK))
+    walks = status == Status.OK
+    orbit = np.concatenate([q[:, None], _roll_rows(states, period)[:, : MAX_PERIOD - 1]], axis=1)
+    # DG^P again at the polished orbit, for its eigenvalues: the walk settled only to
+    # ``detect_tol`` (|lambda| was 2.5e-4 off at r0 0.067, trig -0.54).
+    rows = np.where(walks[:, None, None], _roll_rows(orbit, MAX_PERIOD - period), rows)
+    res_norm = np.where(walks, np.max(np.abs(residuals), axis=1), np.inf)
+    infos = jax.tree_util.tree_map(lambda x: x[:, :MAX_PERIOD], infos)
+    return orbit, infos, product_at(rows), res_norm
+
+
+@saved
+@eqx.filter_jit
+def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
+    """One pass of ``fixed_point``'s iteration (period 1) per row, the step from ``points`` and
+    its Jacobian given: ``(state, running, next point, whether the trial became the best)``."""
+
+    def one(c, q, q_next, status, jac):
+        c, better = newton_pass(c, newton_trial(q, q_next - q, jac - jnp.eye(3), status))
+        return c, newton_running(c, tol, max_iter), newton_next_point(c), better
+
+    return jax.vmap(one)(states, points, q_next, status, jacobians)
+
+
+@saved
+@eqx.filter_jit
+def _newton_results(states, infos, tol):
+    """The ``FixedPoint`` of each finished iteration and its ``_stable_period_one``."""
+
+    def one(c, info):
+        newton = newton_result(c, tol)
+        return newton, _stable_period_one(newton, info)
+
+    return jax.vmap(one)(states, infos)
+
+
+def _newton(qs, params, config, tol, newton_iter, size):
+    """``fixed_point`` of period 1 from each row of ``qs`` (n, 3), ``newton_iter`` iterations,
+    its passes run from the host so that only the iterations still running take a step:
+    ``(FixedPoint, Attractor)`` with numpy leaves (``_newton_results``)."""
+    count = len(qs)
+    state = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], count, axis=0), newton_start(jnp.zeros(3)))
+    state.best.q[:] = qs
+    points, running, infos = qs.copy(), np.ones(count, bool), None
+    while running.any():
+        rows = np.flatnonzero(running)
+        take = _rows(rows)
+        q_next, info, jac = _in_blocks(
+            _linearised_steps, size, (points[rows], jax.tree_util.tree_map(take, params)), config
+        )
+        passed = (jax.tree_util.tree_map(take, state), points[rows], q_next, info.status, jac)
+        new, more, after, better = _in_blocks(_newton_passes, size, passed, tol, newton_iter)
+        if infos is None:  # every first trial is the best so far
+            infos = jax.tree_util.tree_map(lambda x: np.zeros((count,) + x.shape[1:], x.dtype), info)
+        _assign(state, rows, new)
+        _assign(infos, rows[better], jax.tree_util.tree_map(lambda x: x[better], info))
+        running[rows], points[rows] = more, after
+    return _in_blocks(_newton_results, size, (state, infos), tol)
 
 
 def attractors_batch(
@@ -273,46 +405,49 @@ def attractors_batch(
     newton_steps: int = 4,
     newton_iter: int = 8,
 ) -> Attractor:
-    """``attractor`` at every row of ``qs`` (n, 3) for the walkers ``params`` (batch shape
-    (n,)); equal to ``jax.vmap(attractor)`` but about twice as fast on an atlas.
+    """The attractor (``attractor``) at every row of ``qs`` (n, 3) for the walkers ``params``
+    (batch shape (n,)), as numpy-backed JAX arrays.
 
-    Vmapped code runs in lockstep, so the costly walks are only done where they are needed:
-    first Newton for period 1; where it gives a stable gait, that is the attractor. The rest
-    (unstable or no fixed point, falls, period > 1) walk, ordered by Newton's residual so that
-    walkers likely to fall share a block: once every walker of a block has failed, its walks
-    stop. Those that still walk but have not settled walk on from where they stopped (the second
-    round of ``attractor``'s walks), gathered into blocks of their own. Every stage runs in
-    vmapped blocks of ``sub_batch`` points (the last one padded), so two compiled programs serve
-    every batch size."""
+    1. Newton for period 1 (``newton_iter`` iterations); where it gives a stable gait, that is
+       the attractor.
+    2. The rest (unstable or no fixed point, falls, period > 1) are left from either side of
+       Newton's point (or of their start, where Newton did not converge) along the least stable
+       eigenvector of ``DG``, and walk ``n_iter`` steps, ordered by Newton's residual so that
+       walkers likely to fall share a block: once every walk of a block has failed, it stops.
+    3. A walk's period is the smallest P in (1, 2, 4, 8) with ``|q_{n-i} - q_{n-i-P}| <=
+       detect_tol`` for its last P states; ``DG^P`` is the product of the Jacobians (forward
+       mode) at those states, and chord-Newton steps ``q <- q - (DG^P - I)^{-1} (G^P(q) - q)``
+       polish the orbit point ``newton_steps`` times (the residual measured with P fresh steps
+       of the map); the orbit is a gait (status OK) when that residual is below ``tol``, and its
+       eigenvalues are those of ``DG^P`` computed again at the polished orbit.
+    4. Walkers whose two walks both walk but neither settled walk on, from where the one
+       reported stopped, gathered into blocks of their own (no walker that settled waits).
+    Vmapped code runs in lockstep, so each stage runs only where it is needed (a Newton pass
+    only for the iterations still running, the polish only for the walks that settled), in
+    vmapped blocks of ``sub_batch`` rows (the walks, two per walker, of ``2 sub_batch``; the last
+    block padded): one compiled shape of each program serves every batch size."""
     qs = np.asarray(qs, np.float64)
-
-    def store(result, block, out):
-        for name in Attractor.__dataclass_fields__:
-            getattr(result, name)[block] = np.asarray(getattr(out, name))[: len(block)]
-
-    newton, result = None, None
-    for block, padded in blocks(np.arange(len(qs)), sub_batch):
-        take = _rows(padded)
-        n, first = _newton_batch(qs[padded], jax.tree_util.tree_map(take, params), config, tol, newton_iter)
-        if result is None:
-            shape = lambda x: np.zeros((len(qs),) + x.shape[1:], x.dtype)  # noqa: E731
-            newton, result = jax.tree_util.tree_map(shape, n), jax.tree_util.tree_map(shape, first)
-        store(result, block, first)
-        for name in type(n).__dataclass_fields__:
-            getattr(newton, name)[block] = np.asarray(getattr(n, name))[: len(block)]
+    newton, result = _newton(qs, params, config, tol, newton_iter, sub_batch)
 
     def leave(rows, newton, starts, only_ok=False):
-        for block, padded in blocks(rows, sub_batch):
-            take = _rows(padded)
-            args = (jax.tree_util.tree_map(take, newton), starts[padded], jax.tree_util.tree_map(take, params))
-            out = _leave_batch(*args, n_iter, detect_tol, tol, newton_steps, config)
-            keep = np.asarray(out.status)[: len(block)] == Status.OK if only_ok else np.ones(len(block), bool)
-            store(result, block[keep], jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(block)][keep], out))
+        if not len(rows):
+            return
+        take = _rows(rows)
+        out = _leave(
+            *jax.tree_util.tree_map(take, (newton, starts, params)),
+            n_iter,
+            detect_tol,
+            tol,
+            newton_steps,
+            config,
+            sub_batch,
+        )
+        keep = out.status == Status.OK if only_ok else np.ones(len(rows), bool)
+        _assign(result, rows[keep], jax.tree_util.tree_map(lambda x: x[keep], out))
 
     rest = np.flatnonzero(result.status != Status.OK)
     leave(rest[np.argsort(newton.residual[rest], kind="stable")], newton, qs)
-    # ``_leave``'s second round, gathered into blocks of its own so that no walker that settled
-    # waits for those that did not: from where they stopped, no Newton point to leave.
+    # The second round, from where the walks stopped: no Newton point to leave.
     again = rest[result.status[rest] == Status.APERIODIC]
     leave(again, eqx.tree_at(lambda n: n.converged, newton, np.zeros_like(newton.converged)), result.q, only_ok=True)
     return jax.tree_util.tree_map(jnp.asarray, result)

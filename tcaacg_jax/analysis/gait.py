@@ -83,51 +83,89 @@ def fixed_point(
     forward-mode config (the default). Jitted (``period``, ``config``, ``tol``, ``max_iter``
     static): called eagerly, its ``while_loop`` would be compiled again at every call."""
 
-    def residual_and_jacobian(q):
+    def trial_at(q):
         def f(q):
             q_p, status = return_map(q, params, period, config)
             return q_p - q, (q_p - q, status)
 
         jac, (res, status) = jax.jacfwd(f, has_aux=True)(q)
-        norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
-        return _Trial(res, jac, status, norm, q)
-
-    def newton_step(best):
-        dq = jnp.linalg.solve(best.jac, -best.res)
-        return jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq))
-
-    # One loop, one evaluation of G^P and its Jacobian per pass, so the map is traced once:
-    # a pass tries best.q + scale dq; a trial that lowers the residual ends the Newton step
-    # (the next step starts at scale 1), one that does not halves the scale, down to 1/16,
-    # after which the iteration is stuck. The first pass evaluates q0 itself.
-    def cond(c):
-        it, started, stuck, best, _, _ = c
-        return ~started | ((best.norm > tol) & (it < max_iter) & ~stuck)
-
-    def body(c):
-        it, started, stuck, best, dq, scale = c
-        trial = residual_and_jacobian(best.q + scale * dq)
-        better = ~started | (trial.norm < best.norm)
-        give_up = ~better & (scale <= 1 / 16)
-        best = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), trial, best)
-        dq = jnp.where(better, newton_step(best), dq)
-        scale = jnp.where(better, 1.0, scale / 2)
-        it = it + jnp.where(started & (better | give_up), 1, 0)
-        return it, jnp.asarray(True), give_up, best, dq, scale
+        return newton_trial(q, res, jac, status)
 
     q0 = jnp.asarray(q0, jnp.float64)
+    state = jax.lax.while_loop(
+        lambda c: newton_running(c, tol, max_iter),
+        lambda c: newton_pass(c, trial_at(newton_next_point(c)))[0],
+        newton_start(q0),
+    )
+    return newton_result(state, tol)
+
+
+# ----- the Newton iteration of ``fixed_point``, one pass at a time --------------------------------
+# One loop, one evaluation of G^P and its Jacobian per pass, so the map is traced once: a pass
+# tries best.q + scale dq; a trial that lowers the residual ends the Newton step (the next step
+# starts at scale 1), one that does not halves the scale, down to 1/16, after which the iteration
+# is stuck. The first pass evaluates q0 itself. ``attractors`` runs the same passes from the host.
+
+
+class NewtonState(NamedTuple):
+    """Where a ``fixed_point`` iteration stands: ``iterations`` Newton steps taken, whether the
+    first pass ran (``started``) and no step helped (``stuck``), the best trial so far, its
+    Newton step ``dq`` and the scale of the next trial."""
+
+    iterations: jax.Array
+    started: jax.Array
+    stuck: jax.Array
+    best: "_Trial"
+    dq: jax.Array
+    scale: jax.Array
+
+
+def newton_start(q0) -> NewtonState:
+    """The state before the first pass, which evaluates ``q0`` (shape (3,))."""
     blank = _Trial(jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q0)
-    start = (0, jnp.asarray(False), jnp.asarray(False), blank, jnp.zeros(3), jnp.asarray(1.0))
-    iterations, _, _, (res, jac, status, norm, q), _, _ = jax.lax.while_loop(cond, body, start)
-    eigenvalues = jnp.linalg.eigvals(jac + jnp.eye(3))
+    return NewtonState(jnp.asarray(0), jnp.asarray(False), jnp.asarray(False), blank, jnp.zeros(3), jnp.asarray(1.0))
+
+
+def newton_trial(q, res, jac, status) -> "_Trial":
+    """The trial at ``q``: ``res = G^P(q) - q``, ``jac`` its Jacobian, ``status`` the orbit's."""
+    norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
+    return _Trial(res, jac, status, norm, q)
+
+
+def newton_next_point(c: NewtonState):
+    """Where the next pass evaluates: ``best.q + scale dq``."""
+    return c.best.q + c.scale * c.dq
+
+
+def newton_running(c: NewtonState, tol, max_iter):
+    """Whether another pass is due."""
+    return ~c.started | ((c.best.norm > tol) & (c.iterations < max_iter) & ~c.stuck)
+
+
+def newton_pass(c: NewtonState, trial) -> tuple[NewtonState, jax.Array]:
+    """The state after evaluating ``trial`` at ``newton_next_point(c)``, and whether the trial
+    became the best."""
+    better = ~c.started | (trial.norm < c.best.norm)
+    give_up = ~better & (c.scale <= 1 / 16)
+    best = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), trial, c.best)
+    dq = jnp.linalg.solve(best.jac, -best.res)
+    dq = jnp.where(better, jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq)), c.dq)
+    scale = jnp.where(better, 1.0, c.scale / 2)
+    iterations = c.iterations + jnp.where(c.started & (better | give_up), 1, 0)
+    return NewtonState(iterations, jnp.asarray(True), give_up, best, dq, scale), better
+
+
+def newton_result(c: NewtonState, tol) -> FixedPoint:
+    """The ``FixedPoint`` of a finished iteration."""
+    eigenvalues = jnp.linalg.eigvals(c.best.jac + jnp.eye(3))
     return FixedPoint(
-        q=q,
-        residual=norm,
-        converged=norm <= tol,
-        iterations=iterations,
+        q=c.best.q,
+        residual=c.best.norm,
+        converged=c.best.norm <= tol,
+        iterations=c.iterations,
         eigenvalues=eigenvalues,
         max_abs_eig=jnp.max(jnp.abs(eigenvalues)),
-        status=status,
+        status=c.best.status,
     )
 
 
