@@ -321,10 +321,11 @@ def _refine(tail, period, params, newton_steps, config, size):
     count = len(tail)
 
     def product_at(rows):
-        # The Jacobians at 8 states of each orbit: 8 rows of the Jacobian program per orbit.
-        at = jax.tree_util.tree_map(_rows(np.repeat(np.arange(count), MAX_PERIOD)), params)
-        jacobians = _jacobians(rows.reshape(-1, 3), at, config, size)
-        return _in_blocks(_products, size, (jacobians.reshape(count, MAX_PERIOD, 3, 3), period))
+        # DG at the last P of each orbit's 8 rows only: the masked product passes over the others.
+        orbit, row = np.nonzero(np.arange(MAX_PERIOD)[None] >= MAX_PERIOD - period[:, None])
+        jacobians = np.zeros((count, MAX_PERIOD, 3, 3))
+        jacobians[orbit, row] = _jacobians(rows[orbit, row], jax.tree_util.tree_map(_rows(orbit), params), config, size)
+        return _in_blocks(_products, size, (jacobians, period))
 
     rows = tail[:, -MAX_PERIOD - 1 : -1]
     chords = product_at(rows) - np.eye(3)
