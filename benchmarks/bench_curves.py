@@ -22,7 +22,7 @@ import numpy as np
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.continuation import continue_branch
 from tcaacg_jax.analysis.curves import bifurcation_curve
-from tcaacg_jax.analysis.gait import default_start
+from tcaacg_jax.analysis.search import default_start
 
 R0, TRIG = (0.0, 0.16), (-0.6, 0.3)  # Fig. 3
 LINE = {"k": 100.0, "r0": 0.05, "trig": -0.19}

@@ -5,9 +5,9 @@
 Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search) and times every
 call of the programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
 neighbour's orbit followed to each point, ``continuation.track_queue``), then step 2,
-``attractors_batch``: ``_linearised_steps`` (a step and its Jacobian: Newton's passes, the walks'
-starts and DG^P), ``_walks`` (the walks and the polish's steps) and the small linear-algebra
-programs between them. The first
+``attractors_batch``: ``batches.linearised_steps`` (a step and its Jacobian: Newton's passes, the
+walks' starts and DG^P), ``batches._walks`` (the walks and the polish's steps) and the small
+linear-algebra programs between them. The first
 call of each program is reported apart (it loads or compiles it); later first calls of the same
 program at another period (tracking compiles one program per period) are not told apart, so
 run it twice with the same ``TCAACG_CACHE`` and read the second, warm, run. The rest of the wall
@@ -22,16 +22,17 @@ import time
 
 import numpy as np
 
-PROGRAMS = (
-    "_track_batch",
-    "_walks",
-    "_linearised_steps",
-    "_newton_passes",
-    "_newton_results",
-    "_leave_starts",
-    "_products",
-    "_chord_steps",
-    "_orbit_attractors",
+PROGRAMS = (  # (module of tcaacg_jax.analysis, program)
+    ("attractors", "_track_batch"),
+    ("batches", "_walks"),
+    ("batches", "linearised_steps"),
+    ("batches", "_newton_passes"),
+    ("batches", "_newton_results"),
+    ("attractors", "_period_one_attractors"),
+    ("attractors", "_leave_starts"),
+    ("attractors", "_products"),
+    ("attractors", "_chord_steps"),
+    ("attractors", "_orbit_attractors"),
 )
 
 
@@ -51,7 +52,7 @@ def main():
     import jax
 
     import tcaacg_jax as tc
-    from tcaacg_jax.analysis import attractors
+    from tcaacg_jax import analysis
     from tcaacg_jax.analysis.atlas import breakdown, breakdown_line
 
     if os.environ.get("TCAACG_CACHE"):
@@ -73,14 +74,15 @@ def main():
 
         return call
 
-    for name in PROGRAMS:  # looked up as module globals at each call
-        setattr(attractors, name, timed(name, getattr(attractors, name)))
+    for module, name in PROGRAMS:  # looked up as module globals at each call
+        module = getattr(analysis, module)
+        setattr(module, name, timed(name, getattr(module, name)))
     t = time.perf_counter()
     ds = tc.sweep({"r0": axis(args.r0), "trig": axis(args.trig)}, {"k": args.k}, search=False, progress=False)
     wall = time.perf_counter() - t
     print(breakdown_line(breakdown(ds)))
     print(f"atlas {args.r0} x {args.trig} at k = {args.k:g}: {ds['status'].size} points in {wall:.1f} s wall")
-    for name in PROGRAMS:
+    for _, name in PROGRAMS:
         print(
             f"  {name}: {spent[name]:.1f} s over {calls[name] - 1} calls after the first ({first.get(name, 0):.1f} s)"
         )

@@ -18,7 +18,7 @@ from .analysis.atlas import sweep, to_dataset  # noqa: E402
 from .analysis.attractors import Attractor, attractor, attractors_batch  # noqa: E402
 from .analysis.basins import Basin, atlas_basins, basin_lengths, basin_slice, basins_batch  # noqa: E402
 from .analysis.continuation import Continuation, ContinuationSettings, continue_branch  # noqa: E402
-from .analysis.gait import FixedPoint, Gait, find_gait, fixed_point, return_map  # noqa: E402
+from .analysis.gait import FixedPoint, fixed_point, return_map  # noqa: E402
 from .analysis.optimisation import (  # noqa: E402
     OPT_STATUS_NAMES,
     Evaluation,
@@ -29,6 +29,7 @@ from .analysis.optimisation import (  # noqa: E402
     optimise,
 )
 from .analysis.pareto import compare_fronts, pareto_front, stable_gaits  # noqa: E402
+from .analysis.search import Gait, find_gait  # noqa: E402
 from .analysis.sensitivity import SMOOTHNESS_NAMES, GaitMetrics, Smoothness, gait_fixed_point, gait_metrics  # noqa: E402
 from .hybrid.poincare import StepInfo, check_state, map_batch, poincare_map  # noqa: E402
 from .hybrid.solver import SolverConfig  # noqa: E402

@@ -315,7 +315,7 @@ def checked_params(mode, values, pushoff_timing=None):
 def _walk(args):
     import numpy as np
 
-    from .analysis.gait import find_gait
+    from .analysis.search import find_gait
     from .hybrid.trajectory import stride
 
     if args.plot:
@@ -360,7 +360,7 @@ def _print_gait(out):
 def _animate(args):
     import numpy as np
 
-    from .analysis.gait import find_gait
+    from .analysis.search import find_gait
     from .plots.animation import WalkerAnimation, check_format, walk_strides
 
     target = check_output_path("--output", args.output)
@@ -414,7 +414,7 @@ def _basins(args):
     import numpy as np
 
     from .analysis.basins import COORDS, DEFAULT_HALF_WIDTH, basin_slice, basins_batch
-    from .analysis.gait import find_gait
+    from .analysis.search import find_gait
 
     if args.slice is not None and args.output is None:
         raise CliError("--slice", "needs -o FILE.png for the slice image")
@@ -609,8 +609,8 @@ def _parse_bounds(text, fields):
 def _optimise(args):
     import numpy as np
 
-    from .analysis.gait import find_gait
     from .analysis.optimisation import OptimiseSettings, OptStatus, optimise
+    from .analysis.search import find_gait
 
     vary = tuple(v.strip() for v in args.vary.split(","))
     fields = [field for field, _ in PARAM_FLAGS.values()]

@@ -125,19 +125,19 @@ def test_a_store_made_without_the_search_resumes_into_it(base, seeds, tmp_path):
     assert_same_atlas(resumed, atlas(base, AXES, seeds, chunk_size=4, search=True))
 
 
-def test_the_searchs_newton_from_the_host_takes_the_steps_of_fixed_point(base, p2_gait):
-    """``attractors_batch`` runs ``fixed_point``'s passes from the host, a step only for the
-    iterations still running: from a start on the gait, near it, on its unstable twin's side and
-    on a fall, the same iterations as ``fixed_point`` itself, the same points and eigenvalues to
-    the map's own precision (G^P evaluated in another compiled program differs by about 3e-11
-    here: the step size controller's decisions move with the last bits), and Newton's point as
-    the attractor exactly where it is a stable gait."""
-    from tcaacg_jax.analysis.attractors import _newton
+def test_the_batched_newton_from_the_host_takes_the_steps_of_fixed_point(base, p2_gait):
+    """``batches.newton`` (the attractor search's and ``find_gait``'s) runs ``fixed_point``'s
+    passes from the host, a step only for the iterations still running: from a start on the
+    gait, near it, on its unstable twin's side and on a fall, the same iterations as
+    ``fixed_point`` itself, the same points and eigenvalues to the map's own precision (G^P
+    evaluated in another compiled program differs by about 3e-11 here: the step size
+    controller's decisions move with the last bits), and the step from each point."""
+    from tcaacg_jax.analysis import batches
     from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
 
     starts = np.asarray(p2_gait.q) + np.array([[0.0, 0, 0], [1e-3, 0, 0], [0.01, -0.005, 0.02], [-2.5, 0.0, 0.0]])
     walkers = base.replace(r0=jnp.full(len(starts), P2["r0"]))
-    newton, first = _newton(starts, walkers, DEFAULT_CONFIG, 1e-9, 30, 32)
+    newton, infos = batches.newton(starts, walkers, DEFAULT_CONFIG, 1e-9, 30, 32)
     for i, q0 in enumerate(starts):
         one = tc.fixed_point(jnp.asarray(q0), base)
         assert newton.iterations[i] == one.iterations and newton.status[i] == one.status
@@ -147,9 +147,9 @@ def test_the_searchs_newton_from_the_host_takes_the_steps_of_fixed_point(base, p
             np.testing.assert_allclose(newton.eigenvalues[i], one.eigenvalues, rtol=0, atol=1e-7)
     assert list(newton.converged) == [True, True, True, False]
     assert float(newton.max_abs_eig[2]) > 1  # the saddle beside the gait (docs/model.md, "Finding gaits")
-    assert [int(s) for s in first.status] == [tc.Status.OK] * 2 + [tc.Status.APERIODIC] * 2
     _, info = tc.poincare_map(jnp.asarray(newton.q[0]), base)
-    assert float(first.speed[0]) == pytest.approx(float(info.speed), rel=1e-9)
+    assert float(infos.speed[0]) == pytest.approx(float(info.speed), rel=1e-9)
+    assert infos.status[3] != tc.Status.OK
 
 
 def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compression(base):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
-from tcaacg_jax.analysis.gait import default_start
+from tcaacg_jax.analysis.search import default_start
 
 N_STEPS = 150  # find_gait's default walk
 

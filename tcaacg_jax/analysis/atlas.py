@@ -111,7 +111,7 @@ def solve_chunk(
     if kind == "settle":
         got = attractors_batch(jnp.asarray(qs), target, n_iter)
         return {name: np.asarray(getattr(got, name)) for name in OUTPUTS}
-    from .gait import find_gait
+    from .search import find_gait
 
     found = np.zeros(len(periods), bool)
     qs, periods = np.zeros((len(periods), 3)), np.ones(len(periods), np.int64)
@@ -422,7 +422,7 @@ def sweep(
     else of a pool spawned for this sweep. ``log``: a callable for one-line messages.
     ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``).
     ``mode``, ``pushoff_timing``: the walker's static ``Params`` fields."""
-    from .gait import find_gait
+    from .search import find_gait
 
     scalars = dict(scalars or {})
     names = list(axes)

@@ -3,10 +3,10 @@
 The paper builds its S_1, S_2, S_4, S_8 sets this way: iterate the map from a start, see which
 period the walk settles to, and measure that gait. ``attractors_batch`` does that for many
 walkers at once (the steps are in its docstring), ``attractor`` for one. The search runs on the
-host as a sequence of small compiled programs (``_newton_batch``, ``_jacobians``, ``_walks`` and
-a few linear-algebra steps), each vmapped over fixed-size blocks, so that each stage runs only
-for the walkers that need it; ``tracked_attractors`` and ``continued_attractors`` start it from
-a neighbour's orbit followed in the parameters (the atlas).
+host from the programs of ``batches`` (Newton, walks, a step and its Jacobian) and a few small
+linear-algebra programs, each vmapped over fixed-size blocks, so that each stage runs only for
+the walkers that need it; ``tracked_attractors`` and ``continued_attractors`` start it from a
+neighbour's orbit followed in the parameters (the atlas).
 """
 
 import equinox as eqx
@@ -15,20 +15,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.blocks import blocks
-from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
-from .gait import (
-    PERIODS,
-    newton_next_point,
-    newton_pass,
-    newton_result,
-    newton_running,
-    newton_start,
-    newton_trial,
-    walk_tail,
-)
+from . import batches
+from .gait import PERIODS
 
 MAX_PERIOD = PERIODS[-1]
 
@@ -131,69 +123,11 @@ def _stable_period_one(newton, info) -> Attractor:
     return _orbit_attractor(ok, status, jnp.asarray(1), newton.q, newton.eigenvalues, newton.residual, infos, 0)
 
 
-# ----- the walks, as a few small compiled programs composed on the host ------------------------
-# Each program below holds at most one copy of the map's step: one compiled program holding the
-# whole search (the walk, the Jacobians by forward mode, the polish) compiled its four copies of
-# the step for 110-130 s. The host also gathers the walkers each stage needs (only the walks that
-# settled are refined) instead of running every stage in lockstep over the whole block.
-
-TAIL = 2 * MAX_PERIOD + 1  # states a walk keeps: the last 2 x 8 + 1 decide its period
-
-
-def _rows(index):
-    """Take the rows ``index`` of an array, on the host (for ``jax.tree_util.tree_map`` over a
-    batch): an eager gather of a JAX array is compiled anew for every batch size, and a wave's
-    batch sizes differ (3 s of an in-process 41 x 23 atlas's 58 s)."""
-    return lambda x: np.asarray(x)[index]
-
-
-def _assign(whole, rows, part):
-    """``whole[rows] = part`` leaf by leaf, for pytrees of numpy arrays of one structure."""
-    for w, p in zip(jax.tree_util.tree_leaves(whole), jax.tree_util.tree_leaves(part)):
-        w[rows] = p
-
-
-def _in_blocks(program, size, batched, *static):
-    """``program(*block, *static)`` over the rows of the tuple ``batched`` (pytrees whose leaves
-    share a leading axis) in blocks of exactly ``size`` rows (``hybrid.blocks``): one compiled
-    shape for any count. Returns the outputs' rows joined, as numpy."""
-    count = len(jax.tree_util.tree_leaves(batched)[0])
-    parts = []
-    for rows, padded in blocks(np.arange(count), size):
-        out = program(*jax.tree_util.tree_map(_rows(padded), batched), *static)
-        parts.append(jax.tree_util.tree_map(lambda x, n=len(rows): np.asarray(x)[:n], out))
-    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
-
-
 @saved
 @eqx.filter_jit
-def _linearised_steps(qs, params, config):
-    """One step of the map from each row of ``qs`` (n, 3) for the walkers ``params`` (batch
-    (n,)), with its Jacobian by forward mode: ``(G(q) (n, 3), StepInfo (n,), DG(q) (n, 3, 3))``.
-    The one program of the search that differentiates the map (Newton, the walks' starts, DG^P)."""
-
-    def one(q, p):
-        def f(q):
-            q_next, info, _ = step(q, p, config)
-            return q_next, (q_next, info)
-
-        jac, (q_next, info) = jax.jacfwd(f, has_aux=True)(q)
-        return q_next, info, jac
-
-    return jax.vmap(one)(qs, params)
-
-
-def _jacobians(qs, params, config, size):
-    """``DG(q)`` at each row of ``qs`` (n, 3): (n, 3, 3)."""
-    return _in_blocks(_linearised_steps, size, (qs, params), config)[2]
-
-
-@saved
-@eqx.filter_jit
-def _walks(qs, params, n_steps, config):
-    """``walk_tail`` of ``n_steps[i]`` steps from each row of ``qs`` (n, 3), the last ``TAIL``
-    states kept: ``(states (n, TAIL, 3), infos (n, TAIL), status (n,))``."""
-    return jax.vmap(lambda q, p, n: walk_tail(q, p, n, config, TAIL))(qs, params, n_steps)
+def _period_one_attractors(newton, infos):
+    """``_stable_period_one`` per row."""
+    return jax.vmap(_stable_period_one)(newton, infos)
 
 
 @saved
@@ -258,12 +192,12 @@ def _leave(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config, si
     ``2 size``."""
     count = len(qs)
     centres = np.where(np.asarray(newton.converged)[:, None], np.asarray(newton.q), qs)
-    jacobians = _jacobians(centres, params, config, size)
-    starts = _in_blocks(_leave_starts, size, (jacobians, centres)).reshape(2 * count, 3)
+    jacobians = batches.jacobians(centres, params, config, size)
+    starts = batches.in_blocks(_leave_starts, size, (jacobians, centres)).reshape(2 * count, 3)
     # The two walks of a walker side by side, so that a block of walks holds those of ``size`` walkers.
     both = _settle(
         starts,
-        jax.tree_util.tree_map(_rows(np.repeat(np.arange(count), 2)), params),
+        jax.tree_util.tree_map(batches.rows(np.repeat(np.arange(count), 2)), params),
         n_iter,
         detect_tol,
         tol,
@@ -282,7 +216,9 @@ def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size)
     """Walk ``n_iter`` steps from each row of ``starts`` (n, 3), detect the period each walk
     settles to, and refine those orbits (``_refine``)."""
     count = len(starts)
-    tail, infos, walk_status = _in_blocks(_walks, 2 * size, (starts, params, np.full(count, n_iter)), config)
+    tail, infos, walk_status = batches.walks(
+        starts, params, np.full(count, n_iter), np.full(count, batches.NEVER_SETTLES), config, 2 * size
+    )
     walked = walk_status == Status.OK
     errors = np.stack([np.max(np.abs(tail[:, -p:] - tail[:, -2 * p : -p]), axis=(1, 2)) for p in PERIODS], axis=1)
     settled = errors <= detect_tol
@@ -296,9 +232,14 @@ def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size)
     refine = np.flatnonzero(period > 0)
     if len(refine):
         parts = _refine(
-            tail[refine], period[refine], jax.tree_util.tree_map(_rows(refine), params), newton_steps, config, size
+            tail[refine],
+            period[refine],
+            jax.tree_util.tree_map(batches.rows(refine), params),
+            newton_steps,
+            config,
+            size,
         )
-        _assign((orbit, orbit_infos, product, res_norm), refine, parts)
+        batches.assign((orbit, orbit_infos, product, res_norm), refine, parts)
 
     # Report the orbit point with the smallest theta_s' and per-step averages over the P steps.
     in_orbit = np.arange(MAX_PERIOD)[None] < np.maximum(period, 1)[:, None]
@@ -308,7 +249,7 @@ def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size)
     last = tail[:, -1]
     q = np.where(ok[:, None], orbit[np.arange(count), first], np.where(np.isfinite(last), last, 0.0))
     batched = (ok, status, period, q, product, res_norm, orbit_infos, first)
-    return _in_blocks(_orbit_attractors, size, batched)
+    return batches.in_blocks(_orbit_attractors, size, batched)
 
 
 def _refine(tail, period, params, newton_steps, config, size):
@@ -324,18 +265,22 @@ def _refine(tail, period, params, newton_steps, config, size):
         # DG at the last P of each orbit's 8 rows only: the masked product passes over the others.
         orbit, row = np.nonzero(np.arange(MAX_PERIOD)[None] >= MAX_PERIOD - period[:, None])
         jacobians = np.zeros((count, MAX_PERIOD, 3, 3))
-        jacobians[orbit, row] = _jacobians(rows[orbit, row], jax.tree_util.tree_map(_rows(orbit), params), config, size)
-        return _in_blocks(_products, size, (jacobians, period))
+        jacobians[orbit, row] = batches.jacobians(
+            rows[orbit, row], jax.tree_util.tree_map(batches.rows(orbit), params), config, size
+        )
+        return batches.in_blocks(_products, size, (jacobians, period))
 
     rows = tail[:, -MAX_PERIOD - 1 : -1]
     chords = product_at(rows) - np.eye(3)
     q = tail[np.arange(count), -1 - period]
     for i in range(newton_steps + 1):  # the last pass only measures
-        states, infos, status = _in_blocks(_walks, 2 * size, (q, params, period), config)
+        states, infos, status = batches.walks(
+            q, params, period, np.full(count, batches.NEVER_SETTLES), config, 2 * size
+        )
         states = states[:, -MAX_PERIOD:]  # the 8 states of a walk of P <= 8 steps, q repeated before them
         residuals = states[:, -1] - q
         if i < newton_steps:
-            q = _in_blocks(_chord_steps, size, (chords, q, residuals, status == Status.OK))
+            q = batches.in_blocks(_chord_steps, size, (chords, q, residuals, status == Status.OK))
     walks = status == Status.OK
     orbit = np.concatenate([q[:, None], _roll_rows(states, period)[:, : MAX_PERIOD - 1]], axis=1)
     # DG^P again at the polished orbit, for its eigenvalues: the walk settled only to
@@ -344,55 +289,6 @@ def _refine(tail, period, params, newton_steps, config, size):
     res_norm = np.where(walks, np.max(np.abs(residuals), axis=1), np.inf)
     infos = jax.tree_util.tree_map(lambda x: x[:, :MAX_PERIOD], infos)
     return orbit, infos, product_at(rows), res_norm
-
-
-@saved
-@eqx.filter_jit
-def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
-    """One pass of ``fixed_point``'s iteration (period 1) per row, the step from ``points`` and
-    its Jacobian given: ``(state, running, next point, whether the trial became the best)``."""
-
-    def one(c, q, q_next, status, jac):
-        c, better = newton_pass(c, newton_trial(q, q_next - q, jac - jnp.eye(3), status))
-        return c, newton_running(c, tol, max_iter), newton_next_point(c), better
-
-    return jax.vmap(one)(states, points, q_next, status, jacobians)
-
-
-@saved
-@eqx.filter_jit
-def _newton_results(states, infos, tol):
-    """The ``FixedPoint`` of each finished iteration and its ``_stable_period_one``."""
-
-    def one(c, info):
-        newton = newton_result(c, tol)
-        return newton, _stable_period_one(newton, info)
-
-    return jax.vmap(one)(states, infos)
-
-
-def _newton(qs, params, config, tol, newton_iter, size):
-    """``fixed_point`` of period 1 from each row of ``qs`` (n, 3), ``newton_iter`` iterations,
-    its passes run from the host so that only the iterations still running take a step:
-    ``(FixedPoint, Attractor)`` with numpy leaves (``_newton_results``)."""
-    count = len(qs)
-    state = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], count, axis=0), newton_start(jnp.zeros(3)))
-    state.best.q[:] = qs
-    points, running, infos = qs.copy(), np.ones(count, bool), None
-    while running.any():
-        rows = np.flatnonzero(running)
-        take = _rows(rows)
-        q_next, info, jac = _in_blocks(
-            _linearised_steps, size, (points[rows], jax.tree_util.tree_map(take, params)), config
-        )
-        passed = (jax.tree_util.tree_map(take, state), points[rows], q_next, info.status, jac)
-        new, more, after, better = _in_blocks(_newton_passes, size, passed, tol, newton_iter)
-        if infos is None:  # every first trial is the best so far
-            infos = jax.tree_util.tree_map(lambda x: np.zeros((count,) + x.shape[1:], x.dtype), info)
-        _assign(state, rows, new)
-        _assign(infos, rows[better], jax.tree_util.tree_map(lambda x: x[better], info))
-        running[rows], points[rows] = more, after
-    return _in_blocks(_newton_results, size, (state, infos), tol)
 
 
 def attractors_batch(
@@ -428,12 +324,13 @@ def attractors_batch(
     vmapped blocks of ``sub_batch`` rows (the walks, two per walker, of ``2 sub_batch``; the last
     block padded): one compiled shape of each program serves every batch size."""
     qs = np.asarray(qs, np.float64)
-    newton, result = _newton(qs, params, config, tol, newton_iter, sub_batch)
+    newton, infos = batches.newton(qs, params, config, tol, newton_iter, sub_batch)
+    result = batches.in_blocks(_period_one_attractors, sub_batch, (newton, infos))
 
     def leave(rows, newton, starts, only_ok=False):
         if not len(rows):
             return
-        take = _rows(rows)
+        take = batches.rows(rows)
         out = _leave(
             *jax.tree_util.tree_map(take, (newton, starts, params)),
             n_iter,
@@ -444,7 +341,7 @@ def attractors_batch(
             sub_batch,
         )
         keep = out.status == Status.OK if only_ok else np.ones(len(rows), bool)
-        _assign(result, rows[keep], jax.tree_util.tree_map(lambda x: x[keep], out))
+        batches.assign(result, rows[keep], jax.tree_util.tree_map(lambda x: x[keep], out))
 
     rest = np.flatnonzero(result.status != Status.OK)
     leave(rest[np.argsort(newton.residual[rest], kind="stable")], newton, qs)
@@ -493,7 +390,7 @@ def tracked_attractors(
     for period in np.unique(periods):
         index = np.flatnonzero(periods == period)
         for rows, padded in blocks(index, queue):
-            take = _rows(padded)
+            take = batches.rows(padded)
             arrived, q_end, block = _track_batch(
                 jnp.asarray(qs[padded]),
                 jax.tree_util.tree_map(take, p_src),
@@ -532,7 +429,7 @@ def continued_attractors(
     result, starts = tracked_attractors(qs, periods, p_src, p_tgt, config)
     rest = np.flatnonzero(result.status != Status.OK)
     if len(rest):
-        take = _rows(rest)
+        take = batches.rows(rest)
         walked = attractors_batch(
             jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config, sub_batch=sub_batch
         )

@@ -812,7 +812,7 @@ def continue_branch(
             ``find_gait`` finds there (its period then replaces ``period``).
     Returns a ``Continuation``: ``branches[0]`` the first branch, then the switched ones.
     Raises ValueError for a bad field, range or start (before any long computation)."""
-    from .gait import find_gait
+    from .search import find_gait
 
     if field not in PARAMETER_FIELDS:
         raise ValueError(f"field must be one of {PARAMETER_FIELDS}, got {field!r}")
