@@ -152,7 +152,7 @@ def no_computation(monkeypatch):
         raise AssertionError("computation started before the input was checked")
 
     for module, name in [
-        ("analysis.gait", "find_gait"),
+        ("analysis.search", "find_gait"),
         ("analysis.atlas", "sweep"),
         ("paper.figures", "make_figures"),
         ("analysis.optimisation", "optimise"),
