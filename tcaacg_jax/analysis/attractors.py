@@ -103,7 +103,7 @@ def attractor(
     compiled programs (see ``attractors_batch``): not for use inside ``jit`` or ``vmap``."""
     one = attractors_batch(
         np.asarray(q0, np.float64)[None],
-        jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], params),
+        jax.tree_util.tree_map(lambda x: np.asarray(x)[None], params),
         n_iter,
         config,
         detect_tol=detect_tol,
@@ -111,7 +111,7 @@ def attractor(
         newton_steps=newton_steps,
         newton_iter=newton_iter,
     )
-    return jax.tree_util.tree_map(lambda x: x[0], one)
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[0]), one)  # on the host: no eager gathers
 
 
 def _stable_period_one(newton, info) -> Attractor:
