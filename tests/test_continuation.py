@@ -166,11 +166,14 @@ def test_cli_continue_bad_flags_exit_2_with_one_line(argv, flag, capsys):
 @pytest.mark.slow
 def test_fold_turns_the_branch_back_onto_its_unstable_twin():
     """Along r0 at theta_trig -0.3 the period-1 branch from r0 0.11 folds near r0 0.114 and comes
-    back to r0 0.11 on the other side: there the stable gait has an unstable twin."""
+    back to r0 0.11 on the other side: there the stable gait has an unstable twin. Corrections to
+    1e-9: at the default 1e-10, the map's noise floor, the start correction from find_gait's
+    point (residual 3.3e-10 by the tracer's program) stalled at 67a6208 and passed before by luck."""
     p = tc.Params(k=100.0, r0=0.11, trig=-0.3)
     gait = tc.find_gait(p)
     assert gait.status == "ok" and gait.period == 1
-    out = continue_branch(p, "r0", 0.16, q0=np.asarray(gait.fixed_point), switch=False)
+    settings = ContinuationSettings(tol=1e-9)
+    out = continue_branch(p, "r0", 0.16, q0=np.asarray(gait.fixed_point), switch=False, settings=settings)
     branch = out.branches[0]
     (fold,) = [e for e in branch.events if e.type == "fold"]
     assert 0.112 < fold.value < 0.116
