@@ -20,7 +20,7 @@ from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
 from . import batches
-from .gait import PERIODS
+from .gait import PERIODS, settled_period
 
 MAX_PERIOD = PERIODS[-1]
 
@@ -220,9 +220,7 @@ def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size)
         starts, params, np.full(count, n_iter), np.full(count, batches.NEVER_SETTLES), config, 2 * size
     )
     walked = walk_status == Status.OK
-    errors = np.stack([np.max(np.abs(tail[:, -p:] - tail[:, -2 * p : -p]), axis=(1, 2)) for p in PERIODS], axis=1)
-    settled = errors <= detect_tol
-    period = np.where(walked & settled.any(axis=1), np.asarray(PERIODS)[np.argmax(settled, axis=1)], 0)
+    period = np.array([settled_period(t, detect_tol) if w else 0 for t, w in zip(tail, walked)], np.int64)
 
     # Walks that did not settle are reported as they stopped: nothing of the refinement is used.
     orbit = np.zeros((count, MAX_PERIOD, 3))

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.programs import saved
@@ -214,3 +215,14 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     start = (0, q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
     _, _, states, infos, status = jax.lax.while_loop(cond, body, start)
     return states, infos, status
+
+
+def settled_period(qs: np.ndarray, tol: float) -> int:
+    """The smallest P in (1, 2, 4, 8) with ``|q[-1-i] - q[-1-i-P]| <= tol`` for the last P
+    states of a walk ``qs`` of shape (n, 3), or 0 if it has not settled."""
+    for period in PERIODS:
+        if len(qs) < 2 * period + 1:
+            break
+        if np.max(np.abs(qs[-period:] - qs[-2 * period : -period])) <= tol:
+            return period
+    return 0

@@ -19,21 +19,10 @@ from ..model.guards import time_scale
 from ..model.liftoff import min_swing_angle
 from ..model.status import PUSHOFF_CLASS_NAMES, Status
 from .batches import newton, walks
-from .gait import NEWTON_MAX_ITER, NEWTON_TOL, PERIODS, fixed_point
+from .gait import NEWTON_MAX_ITER, NEWTON_TOL, PERIODS, fixed_point, settled_period
 
 NEWTON_BLOCK = 32  # starts per compiled Newton block of find_gait's last resort
 WALK_BLOCK = 2 * NEWTON_BLOCK  # starts per compiled block of its coarse walks (the attractor search's walks)
-
-
-def settled_period(qs: np.ndarray, tol: float) -> int:
-    """The smallest P in (1, 2, 4, 8) with ``|q[-1-i] - q[-1-i-P]| <= tol`` for the last P
-    states of a walk ``qs`` of shape (n, 3), or 0 if it has not settled."""
-    for period in PERIODS:
-        if len(qs) < 2 * period + 1:
-            break
-        if np.max(np.abs(qs[-period:] - qs[-2 * period : -period])) <= tol:
-            return period
-    return 0
 
 
 def default_start(params) -> np.ndarray:
