@@ -400,8 +400,7 @@ def tracked_attractors(
             )
             if found is None:
                 found = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), block)
-            for name in Attractor.__dataclass_fields__:
-                getattr(found, name)[rows] = np.asarray(getattr(block, name))[: len(rows)]
+            batches.assign(found, rows, jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], block))
             arrived = np.asarray(arrived)[: len(rows)]
             starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
     return found, starts
@@ -431,6 +430,5 @@ def continued_attractors(
         walked = attractors_batch(
             jnp.asarray(starts[rest]), jax.tree_util.tree_map(take, p_tgt), n_iter, config, sub_batch=sub_batch
         )
-        for name in Attractor.__dataclass_fields__:
-            getattr(result, name)[rest] = np.asarray(getattr(walked, name))
+        batches.assign(result, rest, walked)
     return jax.tree_util.tree_map(jnp.asarray, result)

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.solver import SolverConfig
 from ..hybrid.trajectory import simulate
@@ -164,8 +165,7 @@ def find_gait(
     # one compiled shape for any count), until a block gives a stable fixed point.
     unstable = 0
     tried = np.flatnonzero(walked)
-    for first in range(0, len(tried), NEWTON_BLOCK):
-        block = tried[first : first + NEWTON_BLOCK]
+    for block, _ in blocks(tried, NEWTON_BLOCK):
         fps, _ = newton(
             starts[block],
             jax.tree_util.tree_map(lambda x: x[block], rows),
