@@ -79,6 +79,11 @@ def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, mo
     _stepped(q[:2], p, 4)
     _stepped(q, tc.Params(k=3.0, mode="passive"), 4)
     assert len(list(tmp_path.glob("*.program"))) == 5
+    # numpy inputs run the same program; a static equal in value but not in type (2, 2.0) does not.
+    np.testing.assert_allclose(_stepped(np.asarray(q), p, 4).parts[0], _plain(q, p, 4), rtol=1e-15)
+    assert len(list(tmp_path.glob("*.program"))) == 5
+    _stepped(q, p, 4, scale=2)
+    assert len(list(tmp_path.glob("*.program"))) == 6
     # Inside jit, vmap or a derivative the function runs as itself.
     TRACES.clear()
     grad = jax.grad(lambda k: _stepped(q, tc.Params(k=k), 4).total)(3.0)

@@ -215,6 +215,10 @@ def _tidy(folder: Path) -> None:
     remove_older(folder, "*.program", UNUSED_AFTER)
 
 
+def _avals(leaves) -> tuple:
+    return tuple((x.shape, x.dtype) for x in leaves)
+
+
 def saved(fn):
     """``fn`` (a jitted function) whose lowered program is kept on disk, per distinct static
     inputs and input shapes, next to JAX's persistent compilation cache (``jax.export``).
@@ -230,12 +234,12 @@ def saved(fn):
     import inspect
 
     signature = inspect.signature(fn)
+    _keys = {}  # (input structure, statics, shapes) -> key: hashing their text costs ~1 ms a call
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         import equinox as eqx
         import jax
-        import jax.numpy as jnp
 
         folder = _folder()
         if folder is None:
@@ -247,8 +251,13 @@ def saved(fn):
         leaves, dynamic_tree = jax.tree_util.tree_flatten(dynamic)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return fn(*args, **kwargs)
-        leaves = [jnp.asarray(x) for x in leaves]
-        key = _key(fn, leaves, static)
+        constants, static_tree = jax.tree_util.tree_flatten(static)
+        try:
+            key = _keys[memo := (dynamic_tree, static_tree, tuple((type(c), c) for c in constants), _avals(leaves))]
+        except KeyError:
+            key = _keys[memo] = _key(fn, leaves, static)
+        except TypeError:  # an unhashable static input
+            key = _key(fn, leaves, static)
         if key is None:
             return fn(*args, **kwargs)
         if key not in _SAVED:
@@ -262,7 +271,7 @@ def saved(fn):
                     _SAVED[key] = None
         if _SAVED[key] is None:
             return fn(*args, **kwargs)
-        call, description = _SAVED[key]
+        call, description = _SAVED[key]  # numpy leaves as they are: converting each costs ~45 us
         return _rebuild(description, iter(call(*leaves)))
 
     return wrapper
