@@ -43,6 +43,8 @@ def test_forward_jacobian_matches_finite_differences(walking_points):
         np.testing.assert_allclose(np.asarray(jac), np.asarray(fd), rtol=0, atol=1e-6 * scale)
 
 
+@pytest.mark.slow  # 98 s of compiling (the reverse adjoint at tight tolerances); the fast tier's
+# reverse mode: test_sensitivity.py::test_random_walkers_give_finite_metrics_and_gradients_and_a_flag
 def test_reverse_jacobian_matches_forward(walking_points):
     q, p = walking_points[0]
     jac_fwd = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
