@@ -9,7 +9,7 @@ neighbour's orbit followed to each point, ``continuation.track_queue``), then st
 walks' starts and DG^P), ``batches._walks`` (the walks and the polish's steps) and the small
 linear-algebra programs between them. The first
 call of each program is reported apart (it loads or compiles it); later first calls of the same
-program at another period (tracking compiles one program per period) are not told apart, so
+program at another shape are not told apart, so
 run it twice with the same ``TCAACG_CACHE`` and read the second, warm, run. The rest of the wall
 time is the seed search, the host's bookkeeping between chunks and the programs not timed.
 Pin it to one core (``taskset -c 0``) for per-core figures.

@@ -113,7 +113,7 @@ def main():
 
     def keep_inputs(qs, p_src, p_tgt, n, period, config, lanes):
         out = run_queue(qs, p_src, p_tgt, n, period, config, lanes)
-        captured.append((qs, p_src, p_tgt, int(n), period, config, lanes, np.asarray(out[0])[:n]))
+        captured.append((qs, p_src, p_tgt, int(n), int(period), config, lanes, np.asarray(out[0])[:n]))
         return out
 
     attractors._track_batch = keep_inputs  # looked up as a module global at each call

@@ -107,6 +107,23 @@ def test_jacobian_of_G2_matches_finite_differences(garcia_branch):
     np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
 
 
+@pytest.mark.slow  # two programs of their own
+def test_orbit_steps_with_a_traced_period_take_the_steps_of_the_static_one(garcia_branch):
+    """The atlas's tracking runs one program for every period: ``orbit_steps`` with ``length``
+    takes a traced period and gives the static period's steps, the rows past it zero."""
+    from tcaacg_jax.analysis.gait import orbit_steps
+
+    p = garcia_at(0.016)
+    q = garcia_branch[0.016].q + jnp.array([1e-4, 0.0, 0.0])
+    static = jax.jit(lambda q: orbit_steps(q, p, 2))(q)
+    traced = jax.jit(lambda q, period: orbit_steps(q, p, period, length=8))(q, 2)
+    np.testing.assert_array_equal(np.asarray(traced[0]), np.asarray(static[0]))
+    assert int(traced[1]) == int(static[1]) == tc.Status.OK
+    np.testing.assert_array_equal(np.asarray(traced[2])[:2], np.asarray(static[2]))
+    np.testing.assert_array_equal(np.asarray(traced[3].speed)[:2], np.asarray(static[3].speed))
+    assert np.all(np.asarray(traced[2])[2:] == 0) and np.all(np.asarray(traced[3].speed)[2:] == 0)
+
+
 @pytest.mark.slow  # each compiles an attractor search of its own: minutes
 def test_attractor_batch_flags_walkers_that_do_not_settle(garcia_branch):
     slopes = np.array([0.009, 0.016, 0.019, 0.009])

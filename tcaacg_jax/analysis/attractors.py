@@ -352,22 +352,22 @@ def attractors_batch(
 @saved
 @eqx.filter_jit
 def _track_batch(qs, p_src, p_tgt, n, period, config, lanes):
-    """``continuation.track_queue`` of the first ``n`` rows, each arrival's attractor."""
+    """``continuation.track_queue`` of the first ``n`` rows, each arrival's attractor. ``period``
+    is traced (the orbits' rows ``MAX_PERIOD``, those from the period on zero): one program for
+    every period, where a static period compiled one each (44-75 s on one core)."""
     from .continuation import track_queue
 
     def attractor_at(c):
         eigenvalues = jnp.linalg.eigvals(c.jacobian[:, :3] + jnp.eye(3))
-        first = jnp.argmin(c.orbit[:, 0])
+        first = jnp.argmin(jnp.where(jnp.arange(MAX_PERIOD) < period, c.orbit[:, 0], jnp.inf))
         # An orbit that has collapsed onto half its period is left to the walks, which report
         # it with the period (and the eigenvalues of DG^P) it has.
-        collapsed = (period > 1) and jnp.max(jnp.abs(c.orbit[period // 2] - c.orbit[0])) < 1e-7
+        collapsed = (period > 1) & (jnp.max(jnp.abs(c.orbit[period // 2] - c.orbit[0])) < 1e-7)
         ok = c.converged & (jnp.max(jnp.abs(eigenvalues)) < 1) & ~collapsed
         status = jnp.where(ok, Status.OK, Status.APERIODIC)
-        return _orbit_attractor(
-            ok, status, jnp.asarray(period), c.orbit[first], eigenvalues, c.residual, c.infos, first
-        )
+        return _orbit_attractor(ok, status, period, c.orbit[first], eigenvalues, c.residual, c.infos, first)
 
-    c = track_queue(qs, p_src, p_tgt, n, period, config, lanes)
+    c = track_queue(qs, p_src, p_tgt, n, period, config, lanes, length=MAX_PERIOD)
     return c.converged, c.x[:, :3], jax.vmap(attractor_at)(c)
 
 
@@ -380,7 +380,7 @@ def tracked_attractors(
     stable (status OK), else status ``APERIODIC``; ``starts`` (n, 3) the state step 2 walks from,
     the tracked state where tracking arrived, else ``qs``. Per period, queues of at most
     ``queue`` orbits tracked ``lanes`` at a time (``continuation.track_queue``; the queue padded
-    to ``queue`` rows, so one program per period serves every group size)."""
+    to ``queue`` rows and the period traced, so one program serves every group size and period)."""
     qs = np.asarray(qs, np.float64)
     periods = np.asarray(periods)
     n = len(qs)
@@ -394,7 +394,7 @@ def tracked_attractors(
                 jax.tree_util.tree_map(take, p_src),
                 jax.tree_util.tree_map(take, p_tgt),
                 jnp.asarray(len(rows)),  # traced: one program for every group size
-                int(period),
+                jnp.asarray(period, jnp.int32),  # and every period
                 config,
                 lanes,
             )
@@ -420,7 +420,7 @@ def continued_attractors(
        tracked state where tracking arrived, else from the neighbour's state: Newton for
        period 1, then the walks from either side of it that settle to the new attractor
        (period 2P past a doubling) — a failed start is never used.
-    Tracking runs in queues per period (``tracked_attractors``), the walks in vmapped blocks of
+    Tracking runs in queues, one period each (``tracked_attractors``), the walks in vmapped blocks of
     ``sub_batch``, as ``attractors_batch``. (The atlas runs the
     two steps as separate tasks, so that the walks of a whole wave share blocks.)"""
     result, starts = tracked_attractors(qs, periods, p_src, p_tgt, config)

@@ -99,13 +99,14 @@ def params_at(p_from, p_to, mu):
     return jax.tree_util.tree_map(lambda a, b: a + mu * (b - a), p_from, p_to)
 
 
-def _evaluate(x, p_from, p_to, period, config, mu_fixed=False):
+def _evaluate(x, p_from, p_to, period, config, mu_fixed=False, length=None):
     """F at x with ``DF`` (3 x 4; with ``mu_fixed`` only its q columns are computed, the mu
     column left zero: a natural-parameter step never uses it, and it costs a fifth of the
-    forward-mode pass), the orbit's status, states, StepInfos and the residual's max norm."""
+    forward-mode pass), the orbit's status, states, StepInfos and the residual's max norm
+    (``length``: as ``orbit_steps``'s, for a traced period)."""
 
     def f(q, mu):
-        q_p, status, states, infos = orbit_steps(q, params_at(p_from, p_to, mu), period, config)
+        q_p, status, states, infos = orbit_steps(q, params_at(p_from, p_to, mu), period, config, length)
         return q_p - q, (q_p - q, status, states, infos)
 
     if mu_fixed:
@@ -204,7 +205,8 @@ def track_queue(qs, p_from, p_to, n, period: int, config: SolverConfig = DEFAULT
     queue at once, so that no lane waits for another (a vmapped ``track`` runs until its slowest
     member has finished, every lane with it). Returns the ``Correction`` of each orbit, batch
     shape (N,); rows from ``n`` on are zero. ``n`` may be traced: one program (N, ``lanes``,
-    ``period`` and ``settings`` static) serves every queue length up to N."""
+    ``period`` and ``settings`` static) serves every queue length up to N; and ``period`` too,
+    with ``length`` in ``settings`` (``_TrackMachine``)."""
     machine = _TrackMachine(period, config, **settings)
     size = qs.shape[0]
     lanes = min(lanes, size)
@@ -275,6 +277,7 @@ class _TrackMachine:
 
     period: int
     config: SolverConfig = DEFAULT_CONFIG
+    length: int | None = None  # given: ``period`` may be traced, the orbits' rows this many
     tol: float = 1e-9
     quick: int = 5
     first_step: float = 0.5
@@ -285,7 +288,9 @@ class _TrackMachine:
     def start(self, q, p_from) -> _TrackState:
         blank = jax.tree_util.tree_map(
             lambda sd: jnp.zeros(sd.shape, sd.dtype),
-            jax.eval_shape(lambda: correct(jnp.zeros(4), None, p_from, p_from, self.period, self.config, self.tol)),
+            jax.eval_shape(
+                lambda: correct(jnp.zeros(4), None, p_from, p_from, self.length or self.period, self.config, self.tol)
+            ),
         )
         zero, q = jnp.zeros((), jnp.float64), jnp.asarray(q, jnp.float64)
         log = None
@@ -308,7 +313,9 @@ class _TrackMachine:
         x = jnp.where(
             s.going, _newton_step(s.current.x, s.x_pred, s.res, s.current.jacobian, _fixed_mu_tangent()), pred
         )
-        res, jac, status, states, infos, norm = _evaluate(x, p_from, p_to, self.period, self.config, mu_fixed=True)
+        res, jac, status, states, infos, norm = _evaluate(
+            x, p_from, p_to, self.period, self.config, mu_fixed=True, length=self.length
+        )
         iterations = jnp.where(s.going, s.current.iterations + 1, 0)
         best = jnp.where(s.going, jnp.minimum(s.best, s.current.residual), norm)
         converged = (norm <= self.tol) & (status == Status.OK)

@@ -42,10 +42,12 @@ class FixedPoint(eqx.Module):
     status: jax.Array
 
 
-def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
+def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, length: int | None = None):
     """P steps of the map from q: ``(G^P(q), status, states, infos)``; status is the first
     failure's (or OK), ``states`` the P states q, G(q), ..., G^{P-1}(q) (shape (P, 3)) and
-    ``infos`` the P steps' ``StepInfo`` (fields of shape (P,))."""
+    ``infos`` the P steps' ``StepInfo`` (fields of shape (P,)). With ``length`` (static, at least
+    P) the period may be traced: ``states`` and ``infos`` then have ``length`` rows, those from P
+    on zero (a ``while_loop``: forward mode only)."""
 
     def one(carry, _):
         q, status = carry
@@ -53,7 +55,20 @@ def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
         status = jnp.where(status == Status.OK, info.status, status)
         return (q_next, status), (q, info)
 
-    (q_p, status), (states, infos) = jax.lax.scan(one, (q, jnp.asarray(Status.OK, jnp.int32)), length=period)
+    start = (q, jnp.asarray(Status.OK, jnp.int32))
+    if length is None:
+        (q_p, status), (states, infos) = jax.lax.scan(one, start, length=period)
+        return q_p, status, states, infos
+
+    def body(c):
+        j, carry, states, infos = c
+        carry, (state, info) = one(carry, None)
+        rows = jax.tree_util.tree_map(lambda b, x: b.at[j].set(x), (states, infos), (state, info))
+        return (j + 1, carry) + rows
+
+    shapes = jax.eval_shape(lambda: one(start, None)[1])
+    states, infos = jax.tree_util.tree_map(lambda s: jnp.zeros((length,) + s.shape, s.dtype), shapes)
+    _, (q_p, status), states, infos = jax.lax.while_loop(lambda c: c[0] < period, body, (0, start, states, infos))
     return q_p, status, states, infos
 
 
