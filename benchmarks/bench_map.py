@@ -1,7 +1,9 @@
 """Poincare-map throughput per CPU core: the jitted, batched JAX map (``tc.map_batch``) with the
-default solver (``rk.Dopri8``, unrolled stages) and with ``diffrax.Dopri8`` (the previous default),
-against the plain scipy reference (tests/reference_scipy.py, solve_ivp DOP853) at the same
-tolerance, all measured in the same run on the same points.
+default solver (``rk.Dopri8``, unrolled stages) compiled as the package compiles it (XLA:CPU's
+elemental emitters, ``hybrid/programs.py``) and with XLA's default fusion emitters, and with
+``diffrax.Dopri8`` (the previous default), against the plain scipy reference
+(tests/reference_scipy.py, solve_ivp DOP853) at the same tolerance, all measured in the same run on
+the same points.
 
     python benchmarks/bench_map.py [--sizes 1,100,1000,10000] [--scipy-points 200] [--core 0]
 
@@ -38,14 +40,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from reference_scipy import reference_step
 
 import tcaacg_jax as tc
+from tcaacg_jax.hybrid.programs import compiler_options
 from tcaacg_jax.model.params import PARAMETER_FIELDS
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
 Q_GAIT = np.array([1.30770182, 0.55011335, 0.75107535])
 BASELINE = "diffrax.Dopri8"
-SOLVERS = {  # the baseline first: each row's speed-up over it is a same-run ratio
-    BASELINE: tc.SolverConfig(solver=diffrax.Dopri8(), rtol=RTOL, atol=ATOL),
-    "rk.Dopri8 (default)": tc.SolverConfig(rtol=RTOL, atol=ATOL),
+DEFAULT = tc.SolverConfig(rtol=RTOL, atol=ATOL)
+# name: (solver settings, compiler options); the baseline first: each row's speed-up over it is a
+# same-run ratio.
+SOLVERS = {
+    BASELINE: (tc.SolverConfig(solver=diffrax.Dopri8(), rtol=RTOL, atol=ATOL), {}),
+    "rk.Dopri8, XLA's fusion emitters": (DEFAULT, {}),
+    "rk.Dopri8 (default), elemental emitters": (DEFAULT, compiler_options()),
 }
 
 
@@ -81,11 +88,12 @@ def scipy_rate(q, p, repeats=3):
     return q.shape[0] / min(w for w, _ in runs), q.shape[0] / min(c for _, c in runs), statuses
 
 
-def jax_rate(config, q, p):
-    """Maps per (wall, CPU) second of the compiled batched map (best of several runs), (wall, CPU)
-    seconds to trace and compile it, StepInfo."""
+def jax_rate(config, options, q, p):
+    """Maps per (wall, CPU) second of the batched map compiled with ``options`` (best of several
+    runs), (wall, CPU) seconds to trace and compile it, StepInfo."""
     compiled = []
-    compile_s = timed(lambda: compiled.append(jax.jit(lambda q, p: tc.map_batch(q, p, config)).lower(q, p).compile()))
+    program = jax.jit(lambda q, p: tc.map_batch(q, p, config), compiler_options=options)
+    compile_s = timed(lambda: compiled.append(program.lower(q, p).compile()))
     compiled = compiled[0]
     info = jax.block_until_ready(compiled(q, p))[1]
     runs = [timed(lambda: jax.block_until_ready(compiled(q, p))) for _ in range(3 if q.shape[0] >= 1000 else 10)]
@@ -107,8 +115,9 @@ def main():
         f"scipy reference (solve_ivp DOP853): {ref_cpu:.1f} maps per CPU second ({ref_wall:.1f} per wall second) "
         f"over the first {k} points ({ref_status.count('ok')} walked); measured again at the end"
     )
-    for name, config in SOLVERS.items():
-        status = np.asarray(tc.map_batch(q_all[:k], p_all[:k], config)[1].status)
+    for name, (config, options) in SOLVERS.items():
+        program = jax.jit(lambda q, p, config=config: tc.map_batch(q, p, config), compiler_options=options)
+        status = np.asarray(program(q_all[:k], p_all[:k])[1].status)
         same = sum(tc.status_name(int(s)) == r for s, r in zip(status, ref_status))
         print(f"{name}: status equal to scipy's on {same} of those {k} points")
 
@@ -121,8 +130,8 @@ def main():
     for n in sizes:
         q, p = q_all[:n], p_all[:n]
         rates = {}
-        for name, config in SOLVERS.items():
-            wall, rates[name], compile_s, info = jax_rate(config, q, p)
+        for name, (config, options) in SOLVERS.items():
+            wall, rates[name], compile_s, info = jax_rate(config, options, q, p)
             steps = np.asarray(info.solver_steps)
             walked = np.mean(np.asarray(info.status) == 0)
             print(

@@ -129,20 +129,28 @@ def test_the_batched_newton_from_the_host_takes_the_steps_of_fixed_point(base, p
     """``batches.newton`` (the attractor search's and ``find_gait``'s) runs ``fixed_point``'s
     passes from the host, a step only for the iterations still running: from a start on the
     gait, near it, on its unstable twin's side and on a fall, the same iterations as
-    ``fixed_point`` itself, the same points and eigenvalues to the map's own precision (G^P
-    evaluated in another compiled program differs by about 3e-11 here: the step size
-    controller's decisions move with the last bits), and the step from each point."""
+    ``fixed_point`` itself, the same points and eigenvalues to the map's own precision, and the
+    step from each point. G^P evaluated in another compiled program (or in another lane of one)
+    differs by up to ~1e-10 here: the step size controller's decisions move with the last bits.
+    So where one of the two stops on a residual within a factor 10 of the tolerance, the other
+    may take one pass more, and the points then differ by that pass (~3e-9)."""
     from tcaacg_jax.analysis import batches
     from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
 
+    tol = 1e-9
     starts = np.asarray(p2_gait.q) + np.array([[0.0, 0, 0], [1e-3, 0, 0], [0.01, -0.005, 0.02], [-2.5, 0.0, 0.0]])
     walkers = base.replace(r0=jnp.full(len(starts), P2["r0"]))
-    newton, infos = batches.newton(starts, walkers, DEFAULT_CONFIG, 1e-9, 30, 32)
+    newton, infos = batches.newton(starts, walkers, DEFAULT_CONFIG, tol, 30, 32)
     for i, q0 in enumerate(starts):
         one = tc.fixed_point(jnp.asarray(q0), base)
-        assert newton.iterations[i] == one.iterations and newton.status[i] == one.status
-        assert newton.converged[i] == one.converged
-        np.testing.assert_allclose(newton.q[i], one.q, rtol=0, atol=1e-9)
+        assert newton.status[i] == one.status and newton.converged[i] == one.converged
+        if newton.iterations[i] == one.iterations:
+            np.testing.assert_allclose(newton.q[i], one.q, rtol=0, atol=1e-9)
+        else:  # the shorter one stopped on a residual that map noise could put either side of tol
+            assert abs(int(newton.iterations[i]) - int(one.iterations)) == 1
+            shorter = newton.residual[i] if newton.iterations[i] < one.iterations else one.residual
+            assert tol / 10 < float(shorter) < tol
+            np.testing.assert_allclose(newton.q[i], one.q, rtol=0, atol=1e-8)
         if one.converged:
             np.testing.assert_allclose(newton.eigenvalues[i], one.eigenvalues, rtol=0, atol=1e-7)
     assert list(newton.converged) == [True, True, True, False]
@@ -190,11 +198,14 @@ def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
     status = np.concatenate([h[0].status for h in halves])
     np.testing.assert_array_equal(whole.status, status)
     assert 0 < np.sum(status == tc.Status.OK) < n  # a mix of arrivals and orbits left to the walks
+    # Lanes round differently in the last bits (``hybrid/programs.py``, compiler options), and
+    # tracking's corrections stop at 1e-9 residuals: the orbits agree to ~1e-7, where an orbit
+    # carried over from a lane's previous target would be off by its whole sub-step.
     for name in ("q", "max_abs_eig", "speed"):
         np.testing.assert_allclose(
-            getattr(whole, name), np.concatenate([getattr(h[0], name) for h in halves]), atol=1e-12
+            getattr(whole, name), np.concatenate([getattr(h[0], name) for h in halves]), atol=1e-7
         )
-    np.testing.assert_allclose(starts, np.concatenate([h[1] for h in halves]), atol=1e-12)
+    np.testing.assert_allclose(starts, np.concatenate([h[1] for h in halves]), atol=1e-7)
 
 
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):

@@ -16,14 +16,13 @@ serves every batch size, and the host gathers the rows each stage needs instead 
 stage in lockstep over a whole block.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import step
-from ..hybrid.programs import saved
+from ..hybrid.programs import jit, saved
 from .gait import (
     PERIODS,
     FixedPoint,
@@ -66,7 +65,7 @@ def in_blocks(program, size, batched, *static):
 
 
 @saved
-@eqx.filter_jit
+@jit
 def linearised_steps(qs, params, config):
     """One step of the map from each row of ``qs`` (n, 3) for the walkers ``params`` (batch
     (n,)), with its Jacobian by forward mode: ``(G(q) (n, 3), StepInfo (n,), DG(q) (n, 3, 3))``.
@@ -89,7 +88,7 @@ def jacobians(qs, params, config, size):
 
 
 @saved
-@eqx.filter_jit
+@jit
 def _walks(qs, params, n_steps, settle_tol, config):
     return jax.vmap(lambda q, p, n, tol: walk_tail(q, p, n, config, TAIL, tol))(qs, params, n_steps, settle_tol)
 
@@ -105,7 +104,7 @@ def walks(qs, params, n_steps, settle_tol, config, size):
 
 
 @saved
-@eqx.filter_jit
+@jit
 def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
     """One pass of ``fixed_point``'s iteration (period 1) per row, the step from ``points`` and
     its Jacobian given: ``(state, running, next point, whether the trial became the best)``."""
@@ -118,7 +117,7 @@ def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
 
 
 @saved
-@eqx.filter_jit
+@jit
 def _newton_results(states, tol):
     return jax.vmap(lambda c: newton_result(c, tol))(states)
 
