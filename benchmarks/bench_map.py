@@ -1,5 +1,5 @@
 """Poincare-map throughput per CPU core: the jitted, batched JAX map (``tc.map_batch``) with the
-default solver (``rk.Dopri8``, unrolled stages) compiled as the package compiles it (XLA:CPU's
+default solver (``rk.Dopri8``, unrolled stages) compiled as the package has XLA compile it (its
 elemental emitters, ``hybrid/programs.py``) and with XLA's default fusion emitters, and with
 ``diffrax.Dopri8`` (the previous default), against the plain scipy reference
 (tests/reference_scipy.py, solve_ivp DOP853) at the same tolerance, all measured in the same run on
@@ -40,7 +40,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from reference_scipy import reference_step
 
 import tcaacg_jax as tc
-from tcaacg_jax.hybrid.programs import compiler_options
 from tcaacg_jax.model.params import PARAMETER_FIELDS
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
@@ -51,8 +50,8 @@ DEFAULT = tc.SolverConfig(rtol=RTOL, atol=ATOL)
 # same-run ratio.
 SOLVERS = {
     BASELINE: (tc.SolverConfig(solver=diffrax.Dopri8(), rtol=RTOL, atol=ATOL), {}),
-    "rk.Dopri8, XLA's fusion emitters": (DEFAULT, {}),
-    "rk.Dopri8 (default), elemental emitters": (DEFAULT, compiler_options()),
+    "rk.Dopri8, XLA's fusion emitters": (DEFAULT, {"xla_cpu_use_fusion_emitters": True}),
+    "rk.Dopri8 (default), elemental emitters": (DEFAULT, {}),
 }
 
 

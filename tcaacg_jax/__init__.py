@@ -14,6 +14,11 @@ jax.config.update("jax_enable_x64", True)
 if "EQX_ON_ERROR" not in os.environ:
     equinox._errors.EQX_ON_ERROR = "nan"
 
+from .hybrid.programs import prefer_elemental_emitters  # noqa: E402
+
+# XLA:CPU compiles this model twice as fast with its elemental emitters (hybrid/programs.py).
+prefer_elemental_emitters()
+
 from .analysis.atlas import sweep, to_dataset  # noqa: E402
 from .analysis.attractors import Attractor, attractor, attractors_batch  # noqa: E402
 from .analysis.basins import Basin, atlas_basins, basin_lengths, basin_slice, basins_batch  # noqa: E402

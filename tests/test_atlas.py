@@ -151,8 +151,8 @@ def test_the_batched_newton_from_the_host_takes_the_steps_of_fixed_point(base, p
             shorter = newton.residual[i] if newton.iterations[i] < one.iterations else one.residual
             assert tol / 10 < float(shorter) < tol
             np.testing.assert_allclose(newton.q[i], one.q, rtol=0, atol=1e-8)
-        if one.converged:
-            np.testing.assert_allclose(newton.eigenvalues[i], one.eigenvalues, rtol=0, atol=1e-7)
+        if one.converged:  # DG^P, from ~1e-10 differences in G^P's solves, differs by ~1e-7
+            np.testing.assert_allclose(newton.eigenvalues[i], one.eigenvalues, rtol=0, atol=1e-6)
     assert list(newton.converged) == [True, True, True, False]
     assert float(newton.max_abs_eig[2]) > 1  # the saddle beside the gait (docs/model.md, "Finding gaits")
     _, info = tc.poincare_map(jnp.asarray(newton.q[0]), base)
@@ -198,7 +198,7 @@ def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
     status = np.concatenate([h[0].status for h in halves])
     np.testing.assert_array_equal(whole.status, status)
     assert 0 < np.sum(status == tc.Status.OK) < n  # a mix of arrivals and orbits left to the walks
-    # Lanes round differently in the last bits (``hybrid/programs.py``, compiler options), and
+    # Lanes round differently in the last bits (XLA's elemental emitters, ``hybrid/programs.py``), and
     # tracking's corrections stop at 1e-9 residuals: the orbits agree to ~1e-7, where an orbit
     # carried over from a lane's previous target would be off by its whole sub-step.
     for name in ("q", "max_abs_eig", "speed"):

@@ -1,5 +1,5 @@
-"""Compiled programs (``hybrid/programs.py``): a program takes the package's compiler options at
-the top level and is inlined inside other traces; the mapping count is read, and compiled programs
+"""Compiled programs (``hybrid/programs.py``): importing the package asks XLA for its elemental
+emitters, unless the user says otherwise; the mapping count is read, and compiled programs
 are released past the bound, not before; a ``saved`` program is loaded by a new process without
 tracing, equals the function it saves, is keyed by every static input and shape, runs as itself
 under transformations, and is exported again when its file is damaged; programs unused for
@@ -18,23 +18,20 @@ import tcaacg_jax as tc
 from tcaacg_jax.hybrid import programs
 
 
-def test_a_program_takes_the_compiler_options_at_the_top_level_only(monkeypatch):
-    """Called at the top level, a ``programs.jit`` program is compiled with ``compiler_options()``
-    (this jaxlib has the option); inside another trace, where JAX refuses compiler options, and
-    under an eager derivative it runs as part of that trace; the numbers are the same. An
-    ``XLA_FLAGS`` that sets the option itself leaves the choice to it."""
-    assert programs.compiler_options() == programs.COMPILER_OPTIONS
-    made, filter_jit = [], eqx.filter_jit
-    monkeypatch.setattr(eqx, "filter_jit", lambda fn, **kwargs: made.append(kwargs) or filter_jit(fn, **kwargs))
-    f = programs.jit(lambda x: jnp.sin(x) * 2)
-    x = jnp.linspace(0.0, 1.0, 5)
-    top, inner = f(x), jax.jit(f)(x)
-    grad = jax.grad(lambda x: f(x).sum())(x)
-    assert made == [{}, {"compiler_options": programs.COMPILER_OPTIONS}]
-    np.testing.assert_allclose(top, inner, rtol=1e-15)
-    np.testing.assert_allclose(grad, 2 * jnp.cos(x), rtol=1e-15)
+def test_importing_the_package_asks_xla_for_its_elemental_emitters(monkeypatch):
+    """The package's import appended the flag (this process computed nothing with JAX before:
+    conftest imports it first); a user's own setting of the option stands, and a jaxlib that
+    was not measured gets no flag (XLA would abort on one it does not know)."""
+    assert programs.ELEMENTAL_EMITTERS in os.environ["XLA_FLAGS"].split()
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+    assert programs.prefer_elemental_emitters()
+    assert os.environ["XLA_FLAGS"] == f"--xla_cpu_multi_thread_eigen=false {programs.ELEMENTAL_EMITTERS}"
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
-    assert programs.compiler_options.__wrapped__() == {}
+    assert not programs.prefer_elemental_emitters()
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    monkeypatch.delenv("XLA_FLAGS")
+    monkeypatch.setattr(programs, "MEASURED_JAXLIB", ())
+    assert not programs.prefer_elemental_emitters() and "XLA_FLAGS" not in os.environ
 
 
 @pytest.mark.skipif(programs.mapping_limit() is None, reason="no /proc here")

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
 from . import batches
@@ -124,14 +124,14 @@ def _stable_period_one(newton, info) -> Attractor:
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _period_one_attractors(newton, infos):
     """``_stable_period_one`` per row."""
     return jax.vmap(_stable_period_one)(newton, infos)
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _leave_starts(jacobians, centres):
     """The two starts ``centre +- 1e-4 v`` per row, ``v`` the unit eigenvector of ``DG(centre)``
     of the largest modulus ([1, 0, 0] where it is not finite): shape (n, 2, 3)."""
@@ -146,7 +146,7 @@ def _leave_starts(jacobians, centres):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _products(jacobians, periods):
     """``DG^P = DG(rows[7]) ... DG(rows[8 - P])`` from the Jacobians at 8 rows (n, 8, 3, 3), the
     older rows masked, so that P (``periods``, (n,)) need not be static: shape (n, 3, 3)."""
@@ -161,7 +161,7 @@ def _products(jacobians, periods):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _chord_steps(chords, qs, residuals, move):
     """One chord-Newton step ``q - chord^{-1} residual`` per row where ``move`` and the step is
     finite, else ``q``."""
@@ -171,7 +171,7 @@ def _chord_steps(chords, qs, residuals, move):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _orbit_attractors(ok, status, period, q, product, residual, infos, first):
     """``_orbit_attractor`` per row, the eigenvalues those of ``product`` (DG^P)."""
     return jax.vmap(lambda ok, s, p, q, m, r, i, f: _orbit_attractor(ok, s, p, q, jnp.linalg.eigvals(m), r, i, f))(
@@ -350,7 +350,7 @@ def attractors_batch(
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _track_batch(qs, p_src, p_tgt, n, period, config, lanes):
     """``continuation.track_queue`` of the first ``n`` rows, each arrival's attractor. ``period``
     is traced (the orbits' rows ``MAX_PERIOD``, those from the period on zero): one program for

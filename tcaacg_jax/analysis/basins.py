@@ -35,7 +35,7 @@ import numpy as np
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG, step
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import Params
 from ..model.status import Status
@@ -121,7 +121,7 @@ def _measure(codes, steps, deltas) -> Basin:
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _basin_point(q_star, period, params, deltas, n_steps, tol, config):
     q_star = jnp.asarray(q_star, jnp.float64)
     starts = q_star + deltas[..., None] * jnp.eye(3)[:, None, :]  # (3, n, 3)
@@ -171,13 +171,13 @@ def _in_blocks(fn, args, block: int, progress=None, desc: str = ""):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _orbits_block(q_stars, periods, params, config):
     return jax.vmap(lambda q, P, p: _orbit(q, P, p, config))(q_stars, periods, params)
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _walks_block(starts, orbits, params, n_steps, tol, config):
     return jax.vmap(lambda q, o, p: _return_walk(q, o, p, n_steps, tol, config))(starts, orbits, params)
 

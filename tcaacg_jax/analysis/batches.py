@@ -16,13 +16,14 @@ serves every batch size, and the host gathers the rows each stage needs instead 
 stage in lockstep over a whole block.
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.blocks import blocks
 from ..hybrid.poincare import step
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from .gait import (
     PERIODS,
     FixedPoint,
@@ -65,7 +66,7 @@ def in_blocks(program, size, batched, *static):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def linearised_steps(qs, params, config):
     """One step of the map from each row of ``qs`` (n, 3) for the walkers ``params`` (batch
     (n,)), with its Jacobian by forward mode: ``(G(q) (n, 3), StepInfo (n,), DG(q) (n, 3, 3))``.
@@ -88,7 +89,7 @@ def jacobians(qs, params, config, size):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _walks(qs, params, n_steps, settle_tol, config):
     return jax.vmap(lambda q, p, n, tol: walk_tail(q, p, n, config, TAIL, tol))(qs, params, n_steps, settle_tol)
 
@@ -104,7 +105,7 @@ def walks(qs, params, n_steps, settle_tol, config, size):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
     """One pass of ``fixed_point``'s iteration (period 1) per row, the step from ``points`` and
     its Jacobian given: ``(state, running, next point, whether the trial became the best)``."""
@@ -117,7 +118,7 @@ def _newton_passes(states, points, q_next, status, jacobians, tol, max_iter):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _newton_results(states, tol):
     return jax.vmap(lambda c: newton_result(c, tol))(states)
 

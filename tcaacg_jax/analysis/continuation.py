@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import PARAMETER_FIELDS
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
@@ -176,7 +176,7 @@ def correct(
     )
 
 
-_correct_jit = saved(jit(correct))
+_correct_jit = saved(eqx.filter_jit(correct))
 
 
 def track(q, p_from, p_to, period: int, config: SolverConfig = DEFAULT_CONFIG, **settings):

@@ -66,7 +66,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import PARAMETER_FIELDS
 from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
@@ -180,7 +180,7 @@ def correct(
     )
 
 
-_correct_jit = saved(jit(correct))
+_correct_jit = saved(eqx.filter_jit(correct))
 
 
 def borders_of(a, sigma, previous=None) -> tuple[np.ndarray, np.ndarray]:

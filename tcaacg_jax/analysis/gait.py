@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.poincare import DEFAULT_CONFIG, step
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
 
@@ -73,7 +73,7 @@ def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, l
 
 
 @saved
-@jit
+@eqx.filter_jit
 def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
     """``(G^P(q), status)``: P steps of the map; status is the first failure's (or OK)."""
     q_p, status, _, _ = orbit_steps(q, params, period, config)
@@ -81,7 +81,7 @@ def return_map(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def fixed_point(
     q0,
     params,

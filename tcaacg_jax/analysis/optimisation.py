@@ -79,7 +79,7 @@ import numpy as np
 import optax
 
 from ..hybrid.poincare import DEFAULT_CONFIG
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.params import PARAMETER_FIELDS, Params
 from ..model.status import Status
@@ -229,11 +229,11 @@ def _evaluate_one(theta, q_guess, params, names, period, config, tol, max_iter):
     return Evaluation(m, d_speed, d_mcot, d_eig, d_q)
 
 
-_evaluate_unbatched = saved(jit(_evaluate_one))
+_evaluate_unbatched = saved(eqx.filter_jit(_evaluate_one))
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _evaluate_batch(theta, q_guess, params, *static):
     return jax.vmap(lambda t, q, p: _evaluate_one(t, q, p, *static))(theta, q_guess, params)
 

@@ -49,7 +49,7 @@ flag.
 Everything here is a pure function of arrays: it jits (``period``, ``config`` and the Newton
 settings static, e.g. ``eqx.filter_jit``) and vmaps over parameter points (one walker per
 call, ``params.shape == ()``; batch with ``jax.vmap``). The heavy pieces (Newton, the orbit,
-its jets) are jitted programs of their own (``hybrid.programs.jit``): inlined under an outer jit, and
+its jets) are ``eqx.filter_jit`` programs of their own: inlined under an outer jit, and
 compiled once and reused by eager calls.
 """
 
@@ -64,7 +64,7 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from ..hybrid.poincare import DEFAULT_CONFIG, step
-from ..hybrid.programs import jit, saved
+from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model import guards
 from ..model.params import PARAMETER_FIELDS
@@ -153,7 +153,7 @@ def _contract(columns, dparams, names):
 
 
 # --- the map and its derivatives at a point, jitted once per static setting ------------------
-# Each piece below is its own jitted program (``hybrid.programs.jit``): under an outer jit they are inlined;
+# Each piece below is its own ``eqx.filter_jit`` program: under an outer jit they are inlined;
 # called eagerly they run on concrete primals and are compiled once per static setting and
 # reused at every parameter point. (JAX keys its trace cache on the transformation context
 # too: eager ``jax.linearize``/``jax.grad`` share the compilations, an eager ``jax.jacfwd``,
@@ -188,13 +188,13 @@ def _jet(q, params, period: int, config: SolverConfig):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _primal(q, params, period, config):
     return _jet(q, params, period, config)
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _first_order(q, params, names, period, config):
     """``(D_qG^P, D_pG^P)`` at (q, params): a (3, 3) matrix and one (3,) column per field in
     ``names``, by forward mode."""
@@ -206,7 +206,7 @@ def _first_order(q, params, names, period, config):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _second_order(q, params, names, period, config):
     """Derivatives with respect to (q, the fields ``names``) of ``(G^P, D_qG^P, quantities)``
     at (q, params): forward over forward through the map. Each entry is a pair (d/dq, tuple of
@@ -453,7 +453,7 @@ def smoothness(fp, infos, records, jac, eigenvalues, params, margin_tol=1e-6, co
     return reason, margin, condition, eig_margin
 
 
-_smoothness_jit = jit(smoothness)
+_smoothness_jit = eqx.filter_jit(smoothness)
 
 
 def gait_metrics(

@@ -37,7 +37,7 @@ from ..model.liftoff import liftoff_state, min_swing_angle, stance_start
 from ..model.params import Params
 from ..model.status import PushoffClass, Status
 from .blocks import padded
-from .programs import jit, saved
+from .programs import saved
 from .solver import SolverConfig
 from .stance import Segment, single_support
 
@@ -96,7 +96,7 @@ def _double_support_guard(t, z, args):
     )
 
 
-@jit
+@eqx.filter_jit
 def step(q, p: Params, config: SolverConfig):
     """One step with its record: ``(q_next, StepInfo, StepRecord)``. Pure and traceable.
 
@@ -195,7 +195,7 @@ def step(q, p: Params, config: SolverConfig):
     return jnp.where(ok, q_next, placeholder), info, record
 
 
-@jit
+@eqx.filter_jit
 def map_step(q, p, config):
     q_next, info, _ = step(q, p, config)
     return q_next, info
@@ -241,7 +241,7 @@ def step_forward(fn, config: SolverConfig):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _map_public(q, p, config):
     """The map as the public functions differentiate it (``step_forward``)."""
     return step_forward(map_step, config)(q, p)
@@ -291,7 +291,7 @@ def poincare_map(q, params: Params, config: SolverConfig = DEFAULT_CONFIG):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def map_batch(qs, params: Params, config: SolverConfig = DEFAULT_CONFIG, chunk: int = 128):
     """The map over a batch: ``qs`` of shape ``(n, 3)``, ``params`` of shape ``(n,)``.
 

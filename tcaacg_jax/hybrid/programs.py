@@ -63,59 +63,31 @@ def release_if_crowded(fraction: float = 1 / 3) -> bool:
     return crowded
 
 
-# ----- how programs are compiled ----------------------------------------------------------
-# XLA:CPU's fusion emitters, its default code generator, take twice as long to compile this model's
-# programs as its elemental emitters, and the code they make runs no faster (one core, no cache:
-# the step with its Jacobian for 16 walkers, 45 s against 23 s to compile and 6.3 ms to run either
-# way; the step for 128 walkers, 15.5 s against 10.5 s and 8.1 against 6.6 ms). So the programs
-# of this package ask for the elemental emitters, unless ``XLA_FLAGS`` sets the option or this
-# jaxlib does not know it. JAX takes compiler options only at the top level: a program called
-# inside another's trace, or under an eager derivative, is compiled as part of that one.
+# ----- how XLA compiles them ----------------------------------------------------------------
+# XLA:CPU's fusion emitters, its default code generator in jaxlib 0.10, take twice as long to
+# compile this model's programs as its elemental emitters, and the code they make runs no faster
+# (``benchmarks/bench_compile.py``: the step with its Jacobian for 16 walkers, 45 s against 23 s
+# to compile and 6.3 ms to run either way). So importing the package asks XLA for the elemental
+# emitters through ``XLA_FLAGS``, which XLA reads once, when JAX first computes anything: a process
+# that computed with JAX before it imported this package keeps XLA's default. Only for the jaxlib
+# versions measured: XLA aborts the process on a flag it does not know.
 
-COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-
-
-@functools.cache
-def compiler_options() -> dict:
-    """``COMPILER_OPTIONS`` where this jaxlib compiles with them and ``XLA_FLAGS`` leaves them
-    unset; otherwise none (``{}``)."""
-    import jax
-
-    if any(name in os.environ.get("XLA_FLAGS", "") for name in COMPILER_OPTIONS):
-        return {}
-    try:
-        jax.jit(lambda x: x + 1, compiler_options=COMPILER_OPTIONS).lower(0.0).compile()
-    except Exception:  # an option this jaxlib does not have
-        return {}
-    return dict(COMPILER_OPTIONS)
+ELEMENTAL_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+MEASURED_JAXLIB = ((0, 10),)  # jaxlib (major, minor) versions that know the flag and were measured
 
 
-def _top_level() -> bool:
-    """Whether no trace is active (JAX lets only such calls set compiler options)."""
-    try:
-        from jax._src.core import trace_state_clean
-    except ImportError:
+def prefer_elemental_emitters() -> bool:
+    """Append ``ELEMENTAL_EMITTERS`` to ``XLA_FLAGS``, unless ``XLA_FLAGS`` sets that option
+    already (the user's choice stands) or this jaxlib was not measured; returns whether it did."""
+    from importlib.metadata import version
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    name = ELEMENTAL_EMITTERS.split("=")[0]
+    measured = tuple(int(x) for x in version("jaxlib").split(".")[:2]) in MEASURED_JAXLIB
+    if name in flags or not measured:
         return False
-    return trace_state_clean()
-
-
-def jit(fn):
-    """``eqx.filter_jit(fn)``, compiled with ``compiler_options()`` when called at the top level."""
-    import equinox as eqx
-
-    inlined = eqx.filter_jit(fn)
-    compiled = None
-
-    @functools.wraps(fn)
-    def call(*args, **kwargs):
-        nonlocal compiled
-        if not (_top_level() and (options := compiler_options())):
-            return inlined(*args, **kwargs)
-        if compiled is None:
-            compiled = eqx.filter_jit(fn, compiler_options=options)
-        return compiled(*args, **kwargs)
-
-    return call
+    os.environ["XLA_FLAGS"] = f"{flags} {ELEMENTAL_EMITTERS}".strip()
+    return True
 
 
 # ----- programs kept on disk, so that a new process does not trace them again ----------------
@@ -243,7 +215,7 @@ def _export(fn, dynamic_tree, static, leaves, path: Path):
     blob = pickle.dumps((exported.serialize(), described["out"]))
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(path, lambda name: Path(name).write_bytes(blob))
-    return jax.jit(exported.call, compiler_options=compiler_options()), described["out"]
+    return jax.jit(exported.call), described["out"]
 
 
 def _load(path: Path):
@@ -253,7 +225,7 @@ def _load(path: Path):
 
     blob, description = pickle.loads(path.read_bytes())
     os.utime(path)  # its modification time says when it was last used (``_tidy``)
-    return jax.jit(jax.export.deserialize(bytearray(blob)).call, compiler_options=compiler_options()), description
+    return jax.jit(jax.export.deserialize(bytearray(blob)).call), description
 
 
 _TIDIED: set = set()  # the folders ``_tidy`` has seen in this process
@@ -304,7 +276,7 @@ def saved(fn):
         bound.apply_defaults()
         dynamic, static = eqx.partition((bound.args, bound.kwargs), eqx.is_array)
         leaves, dynamic_tree = jax.tree_util.tree_flatten(dynamic)
-        if not _top_level() or any(isinstance(x, jax.core.Tracer) for x in leaves):
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return fn(*args, **kwargs)
         constants, static_tree = jax.tree_util.tree_flatten(static)
         try:

@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,12 +13,12 @@ from ..model.single_support import single_support_field
 from ..model.spring import impeding_force, propulsive_force
 from ..model.status import Status
 from .poincare import DEFAULT_CONFIG, check_state, map_step, step, step_forward
-from .programs import jit, saved
+from .programs import saved
 from .solver import SolverConfig
 
 
 @saved
-@jit
+@eqx.filter_jit
 def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
     """Walk ``n_steps`` steps from the liftoff state ``q0``.
 
@@ -41,12 +42,12 @@ def simulate(q0, params, n_steps: int, config: SolverConfig = DEFAULT_CONFIG):
 
 
 @saved
-@jit
+@eqx.filter_jit
 def _record(q, params, config):
     return step(q, params, config)
 
 
-@jit
+@eqx.filter_jit
 def _dense(field, t0, t1, y0, args, n: int, config: SolverConfig, dtmax=None):
     sol = config.solve(field, t0, t1, y0, args, dtmax=dtmax, ts=jnp.linspace(t0, t1, n))
     return sol.ts, sol.ys
