@@ -98,6 +98,11 @@ class CurveCorrection(eqx.Module):
     pushoff_class: jax.Array
 
 
+def class_name(pushoff_class) -> str:
+    """The pushoff classes of an orbit's steps as text, e.g. ``ext/ext``."""
+    return "/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in pushoff_class)
+
+
 def params_at(corners, mu):
     """``p_00 + mu_1 (p_10 - p_00) + mu_2 (p_01 - p_00)`` field by field; ``corners`` =
     (p_00, p_10, p_01), ``mu`` shape (2,). Fields equal in all three stay exact."""
@@ -223,7 +228,7 @@ class CurvePoint:
             "values": [float(v) for v in self.values],
             "fixed_point": [float(v) for v in self.q],
             "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
-            "pushoff_class": "/".join(PUSHOFF_CLASS_NAMES[c] for c in self.pushoff_class),
+            "pushoff_class": class_name(self.pushoff_class),
         }
 
 
@@ -351,6 +356,7 @@ class _Curve:
         c, t, h = first, np.asarray(tangent), s.h0
         start_y = first.y.copy()
         points, switches = [], []
+        beyond = set()  # pushoff classes of the corrections refused since the last point
         while True:
             if len(points) >= s.max_points:
                 return (
@@ -364,6 +370,7 @@ class _Curve:
                 t_new = curve_tangent(new.jacobian, t)
                 ok = float(t_new @ t) >= s.max_turn
             if not ok:
+                beyond.add(class_name(new.pushoff_class))
                 if h / 2 >= s.h_min:
                     h /= 2
                     continue
@@ -381,12 +388,12 @@ class _Curve:
                         switches,
                     )
                 # At a pushoff-class switch the map is only piecewise smooth: a curve that ends
-                # there meets the switching surface (the corrections land on the other side's
-                # branch or none), which the detail names.
-                classes = ["/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in x.pushoff_class) for x in (c, new)]
-                detail = f"no correction with steps down to {s.h_min:g} at pushoff class {classes[0]}"
-                if classes[1] != classes[0]:
-                    detail += f" (the corrections beyond land in class {classes[1]}: a non-smooth switch)"
+                # there meets the switching surface (the corrections tried beyond it, at one step
+                # size or another, land on the other side's branch or none), which the detail names.
+                here = class_name(c.pushoff_class)
+                detail = f"no correction with steps down to {s.h_min:g} at pushoff class {here}"
+                if others := sorted(beyond - {here}):
+                    detail += f" (the corrections beyond land in class {', '.join(others)}: a non-smooth switch)"
                 return points, {"reason": "step_floor", "values": where, "detail": detail}, switches
             if np.any(new.y[3:] > 1) or np.any(new.y[3:] < 0):
                 on_edge, detail = self._edge(c, new, borders)
@@ -396,9 +403,14 @@ class _Curve:
                 return points, {"reason": "range_edge", "values": self.values(last.y[3:]), "detail": detail}, switches
             pt = self.point(new)
             if c.pushoff_class.tolist() != new.pushoff_class.tolist():
-                names = ["/".join(PUSHOFF_CLASS_NAMES[int(k)] for k in x.pushoff_class) for x in (c, new)]
-                switches.append({"values": list(pt.values), "detail": f"pushoff class {names[0]} -> {names[1]}"})
+                switches.append(
+                    {
+                        "values": list(pt.values),
+                        "detail": f"pushoff class {class_name(c.pushoff_class)} -> {class_name(new.pushoff_class)}",
+                    }
+                )
             points.append(pt)
+            beyond.clear()
             if len(points) > 10 and np.linalg.norm(new.y - start_y) < h / 2:
                 return (
                     points,
