@@ -19,13 +19,16 @@ from tcaacg_jax.hybrid import programs
 
 
 def test_importing_the_package_asks_xla_for_its_elemental_emitters(monkeypatch):
-    """The package's import appended the flag (this process computed nothing with JAX before:
+    """The package's import set the flag (this process computed nothing with JAX before:
     conftest imports it first); a user's own setting of the option stands, and a jaxlib that
     was not measured gets no flag (XLA would abort on one it does not know)."""
     assert programs.ELEMENTAL_EMITTERS in os.environ["XLA_FLAGS"].split()
-    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
-    assert programs.prefer_elemental_emitters()
-    assert os.environ["XLA_FLAGS"] == f"--xla_cpu_multi_thread_eigen=false {programs.ELEMENTAL_EMITTERS}"
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    assert programs.prefer_elemental_emitters()  # first: XLA reads no flag after the word without "--"
+    assert (
+        os.environ["XLA_FLAGS"]
+        == f"{programs.ELEMENTAL_EMITTERS} --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    )
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
     assert not programs.prefer_elemental_emitters()
     assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"

@@ -77,7 +77,7 @@ MEASURED_JAXLIB = ((0, 10),)  # jaxlib (major, minor) versions that know the fla
 
 
 def prefer_elemental_emitters() -> bool:
-    """Append ``ELEMENTAL_EMITTERS`` to ``XLA_FLAGS``, unless ``XLA_FLAGS`` sets that option
+    """Put ``ELEMENTAL_EMITTERS`` first in ``XLA_FLAGS``, unless ``XLA_FLAGS`` sets that option
     already (the user's choice stands) or this jaxlib was not measured; returns whether it did."""
     from importlib.metadata import version
 
@@ -86,7 +86,8 @@ def prefer_elemental_emitters() -> bool:
     measured = tuple(int(x) for x in version("jaxlib").split(".")[:2]) in MEASURED_JAXLIB
     if name in flags or not measured:
         return False
-    os.environ["XLA_FLAGS"] = f"{flags} {ELEMENTAL_EMITTERS}".strip()
+    # First: XLA stops reading at a word without "--" (the common "intra_op_parallelism_threads=1").
+    os.environ["XLA_FLAGS"] = f"{ELEMENTAL_EMITTERS} {flags}".strip()
     return True
 
 
