@@ -66,8 +66,8 @@ def release_if_crowded(fraction: float = 1 / 3) -> bool:
 # ----- how XLA compiles them ----------------------------------------------------------------
 # XLA:CPU's fusion emitters, its default code generator in jaxlib 0.10, take twice as long to
 # compile this model's programs as its elemental emitters, and the code they make runs no faster
-# (``benchmarks/bench_compile.py``: the step with its Jacobian for 16 walkers, 45 s against 23 s
-# to compile and 6.3 ms to run either way). So importing the package asks XLA for the elemental
+# (``benchmarks/bench_compile.py``, one core: the step with its Jacobian for 16 walkers, 50.7 s
+# against 25.6 s to compile, 8.8 against 7.3 ms to run). So importing the package asks XLA for the elemental
 # emitters through ``XLA_FLAGS``, which XLA reads once, when JAX first computes anything: a process
 # that computed with JAX before it imported this package keeps XLA's default. Only for the jaxlib
 # versions measured: XLA aborts the process on a flag it does not know.
