@@ -13,14 +13,39 @@ FORWARD = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
 REVERSE = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14, adjoint="reverse")
 
 
-def central_difference(f, q, h=1e-4):
+def central_difference(f, x, h=1e-4):
     """Fourth-order central differences (five-point stencil), column by column: the
-    second-order ones need h ~ 1e-5 here, where truncation is already 1e-6 relative."""
+    second-order ones need h ~ 1e-5 here, where truncation is already 1e-6 relative. ``h`` is
+    a scalar or one step per column."""
+    h = jnp.broadcast_to(jnp.asarray(h, jnp.float64), x.shape)
     cols = []
-    for j in range(3):
-        e = jnp.zeros(3).at[j].set(h)
-        cols.append((-f(q + 2 * e) + 8 * f(q + e) - 8 * f(q - e) + f(q - 2 * e)) / (12 * h))
+    for j in range(x.shape[0]):
+        e = jnp.zeros(x.shape[0]).at[j].set(h[j])
+        cols.append((-f(x + 2 * e) + 8 * f(x + e) - 8 * f(x - e) + f(x - 2 * e)) / (12 * h[j]))
     return jnp.stack(cols, axis=1)
+
+
+def theta_of(p):
+    """The differentiated parameters (trig [rad], r0 [m], k [N/m])."""
+    return jnp.array([float(p.trig), float(p.r0), float(p.k)])
+
+
+def with_theta(p, theta):
+    return p.replace(trig=theta[0], r0=theta[1], k=theta[2])
+
+
+def jacobians(q, p):
+    """d(q_next, step_time)/dq (3 x 3, 3) and d(q_next, step_time)/d theta (3 x 3, 3) by forward
+    mode. Every test takes both from this one call: the map's tangent rule compiles once per
+    set of differentiated inputs (q and theta here), so asking for q alone in one test and
+    theta alone in another would compile it twice."""
+
+    def outputs(q, theta):
+        q_next, info = tc.poincare_map(q, with_theta(p, theta), FORWARD)
+        return q_next, info.step_time
+
+    (dq_dq, dq_dtheta), (dt_dq, dt_dtheta) = jax.jacfwd(outputs, argnums=(0, 1))(q, theta_of(p))
+    return (dq_dq, dt_dq), (dq_dtheta, dt_dtheta)
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +61,12 @@ def walking_points(p2, p2_gait):
 
 def test_forward_jacobian_matches_finite_differences(walking_points):
     for q, p in walking_points:
-        f = jax.jit(lambda q: tc.poincare_map(q, p, FORWARD)[0])
-        jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
+        # Not a jit closing over p: the map's own program takes p as an argument, so the three
+        # points share one compilation (a closure would bake p in and compile three times).
+        def f(q):
+            return tc.poincare_map(q, p, FORWARD)[0]
+
+        jac = jacobians(q, p)[0][0]
         fd = central_difference(f, q)
         scale = np.max(np.abs(np.asarray(fd)))
         np.testing.assert_allclose(np.asarray(jac), np.asarray(fd), rtol=0, atol=1e-6 * scale)
@@ -59,7 +88,7 @@ def test_gradient_of_step_time_includes_moving_events(walking_points):
     def step_time(q):
         return tc.poincare_map(q, p, FORWARD)[1].step_time
 
-    grad = jax.jacfwd(step_time)(q)
+    grad = jacobians(q, p)[0][1]
     fd = central_difference(lambda q: jnp.atleast_1d(step_time(q)), q)[0]
     np.testing.assert_allclose(np.asarray(grad), np.asarray(fd), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd))))
     assert float(jnp.max(jnp.abs(grad))) > 0.01
@@ -68,7 +97,7 @@ def test_gradient_of_step_time_includes_moving_events(walking_points):
 def test_map_has_rank_exactly_two(walking_points):
     # The swing leg's velocity is forgotten at impact (one zero singular value), and only that.
     q, p = walking_points[0]
-    jac = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
+    jac = jacobians(q, p)[0][0]
     singular = np.linalg.svd(np.asarray(jac), compute_uv=False)
     assert singular[2] < 1e-8 * singular[0] and singular[1] > 1e-3 * singular[0]
 
@@ -78,19 +107,10 @@ def test_derivative_with_respect_to_parameters_matches_finite_differences(walkin
     q, p = walking_points[0]
 
     def step(theta):
-        trig, r0, k = theta
-        return tc.poincare_map(q, p.replace(trig=trig, r0=r0, k=k), FORWARD)[0]
+        return tc.poincare_map(q, with_theta(p, theta), FORWARD)[0]
 
-    theta = jnp.array([float(p.trig), float(p.r0), float(p.k)])
-    jac = jax.jacfwd(step)(theta)
-    scales = jnp.array([1e-4, 1e-5, 1e-2])
-    cols = []
-    for j in range(3):
-        e = jnp.zeros(3).at[j].set(scales[j])
-        cols.append(
-            (-step(theta + 2 * e) + 8 * step(theta + e) - 8 * step(theta - e) + step(theta - 2 * e)) / (12 * scales[j])
-        )
-    fd = jnp.stack(cols, axis=1)
+    jac = jacobians(q, p)[1][0]
+    fd = central_difference(step, theta_of(p), h=[1e-4, 1e-5, 1e-2])
     for j in range(3):  # column by column: the parameters have different units
         np.testing.assert_allclose(
             np.asarray(jac[:, j]), np.asarray(fd[:, j]), rtol=0, atol=1e-6 * float(jnp.max(jnp.abs(fd[:, j])))
