@@ -189,7 +189,7 @@ def _leave(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config, si
     """One round of ``attractor``'s two walks at each row (numpy leaves): from either side of
     Newton's point ``newton.q`` where it converged, else of ``qs``; the walk that settles
     reported, a stable one first. Programs run in blocks of ``size`` rows, the walks in blocks of
-    ``2 size``."""
+    ``batches.WALK_LANES``."""
     count = len(qs)
     centres = np.where(np.asarray(newton.converged)[:, None], np.asarray(newton.q), qs)
     jacobians = batches.jacobians(centres, params, config, size)
@@ -217,7 +217,7 @@ def _settle(starts, params, n_iter, detect_tol, tol, newton_steps, config, size)
     settles to, and refine those orbits (``_refine``)."""
     count = len(starts)
     tail, infos, walk_status = batches.walks(
-        starts, params, np.full(count, n_iter), np.full(count, batches.NEVER_SETTLES), config, 2 * size
+        starts, params, np.full(count, n_iter), np.full(count, batches.NEVER_SETTLES), config
     )
     walked = walk_status == Status.OK
     period = np.array([settled_period(t, detect_tol) if w else 0 for t, w in zip(tail, walked)], np.int64)
@@ -272,9 +272,7 @@ def _refine(tail, period, params, newton_steps, config, size):
     chords = product_at(rows) - np.eye(3)
     q = tail[np.arange(count), -1 - period]
     for i in range(newton_steps + 1):  # the last pass only measures
-        states, infos, status = batches.walks(
-            q, params, period, np.full(count, batches.NEVER_SETTLES), config, 2 * size
-        )
+        states, infos, status = batches.walks(q, params, period, np.full(count, batches.NEVER_SETTLES), config)
         states = states[:, -MAX_PERIOD:]  # the 8 states of a walk of P <= 8 steps, q repeated before them
         residuals = states[:, -1] - q
         if i < newton_steps:
@@ -319,8 +317,8 @@ def attractors_batch(
        reported stopped, gathered into blocks of their own (no walker that settled waits).
     Vmapped code runs in lockstep, so each stage runs only where it is needed (a Newton pass
     only for the iterations still running, the polish only for the walks that settled), in
-    vmapped blocks of ``sub_batch`` rows (the walks, two per walker, of ``2 sub_batch``; the last
-    block padded): one compiled shape of each program serves every batch size."""
+    vmapped blocks of ``sub_batch`` rows (the walks, two per walker, of ``batches.WALK_LANES``;
+    the last block padded): one compiled shape of each program serves every batch size."""
     qs = np.asarray(qs, np.float64)
     newton, infos = batches.newton(qs, params, config, tol, newton_iter, sub_batch)
     result = batches.in_blocks(_period_one_attractors, sub_batch, (newton, infos))

@@ -37,6 +37,13 @@ from .gait import (
 )
 
 TAIL = 2 * PERIODS[-1] + 1  # states a walk keeps: the last 2 x 8 + 1 decide its period
+# Rows per compiled block of walks (``walks``; the attractor search and ``find_gait`` share the
+# shape). A vmapped walk runs until its block's longest walk ends, and a padded row costs what
+# a real one does: in a 41 x 23 atlas 13 % of the lane-steps of 64-row blocks were of walks
+# still walking. 16 rows ran the atlas's walks in 0.41x the time of 64, the same results bit
+# for bit, although a full block of 16 takes 1.27x the time per walker-step of a block of 64
+# (benchmarks/profile_atlas.py, README "Atlas throughput").
+WALK_LANES = 16
 NEVER_SETTLES = -np.inf  # the settling tolerance of a walk that walks all its steps
 
 
@@ -94,7 +101,7 @@ def _walks(qs, params, n_steps, settle_tol, config):
     return jax.vmap(lambda q, p, n, tol: walk_tail(q, p, n, config, TAIL, tol))(qs, params, n_steps, settle_tol)
 
 
-def walks(qs, params, n_steps, settle_tol, config, size):
+def walks(qs, params, n_steps, settle_tol, config, size=WALK_LANES):
     """``gait.walk_tail`` from each row of ``qs`` (n, 3) for the walkers ``params`` (batch (n,)):
     up to ``n_steps[i]`` steps, stopping at a failure or once settled to ``settle_tol[i]``
     (``NEVER_SETTLES``: never), in blocks of ``size``. Returns ``(states (n, TAIL, 3), infos

@@ -23,7 +23,6 @@ from .batches import newton, walks
 from .gait import NEWTON_MAX_ITER, NEWTON_TOL, PERIODS, fixed_point, settled_period
 
 NEWTON_BLOCK = 32  # starts per compiled Newton block of find_gait's last resort
-WALK_BLOCK = 2 * NEWTON_BLOCK  # starts per compiled block of its coarse walks (the attractor search's walks)
 
 
 def default_start(params) -> np.ndarray:
@@ -143,7 +142,7 @@ def find_gait(
     # has); the last 17 states decide the period, the first steps' statuses who walked.
     rows = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (len(starts),)), params)
     count = np.full(len(starts), n_steps)
-    tails, winfos, last = walks(starts, rows, count, np.full(len(starts), tol), config, WALK_BLOCK)
+    tails, winfos, last = walks(starts, rows, count, np.full(len(starts), tol), config)
     periods = np.array([settled_period(w, tol) if s == Status.OK else 0 for w, s in zip(tails, last)])
     for period in PERIODS:
         hits = np.nonzero(periods == period)[0]
