@@ -56,6 +56,10 @@ DEFAULT_HALF_WIDTH = (0.15, 0.025, 8.0)  # [rad/s, rad, rad/s]
 DEFAULT_N = 25
 DEFAULT_N_STEPS = 200
 DEFAULT_TOL = 1e-4  # [rad, rad/s], inf-norm distance to the orbit
+# Lanes per compiled block of walks. A block runs until its slowest walk is decided and most walks
+# return or fall within a few steps: on 8 stable gaits of the paper-grid atlas (600 walks, one
+# core, benchmarks/bench_basins.py) blocks of 16 ran 408 walks/s, of 32 320, of 64 219.
+DEFAULT_BLOCK = 16
 
 
 class Basin(eqx.Module):
@@ -207,7 +211,7 @@ def basins_batch(
     n_steps: int = DEFAULT_N_STEPS,
     tol: float = DEFAULT_TOL,
     config: SolverConfig = DEFAULT_CONFIG,
-    block: int = 64,
+    block: int = DEFAULT_BLOCK,
     progress: bool = False,
 ) -> Basin:
     """``basin_lengths`` at every orbit ``q_stars`` (m, 3), ``periods`` (m,), of the walkers
@@ -240,7 +244,7 @@ def basin_slice(
     n_steps: int = DEFAULT_N_STEPS,
     tol: float = DEFAULT_TOL,
     config: SolverConfig = DEFAULT_CONFIG,
-    block: int = 64,
+    block: int = DEFAULT_BLOCK,
     progress: bool = False,
 ):
     """Outcome codes on a 2-D slice through ``q_star`` in the coordinates ``coords = (i, j)``
@@ -283,7 +287,7 @@ def atlas_basins(
     n_steps: int = DEFAULT_N_STEPS,
     tol: float = DEFAULT_TOL,
     config: SolverConfig = DEFAULT_CONFIG,
-    block: int = 64,
+    block: int = DEFAULT_BLOCK,
     progress: bool = False,
 ):
     """The atlas ``ds`` (``atlas.to_dataset``) with the scaled basin lengths of its stable
