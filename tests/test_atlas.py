@@ -181,7 +181,7 @@ def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compressi
 
 
 def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
-    """20 orbits in one queue of 16 lanes (a lane whose orbit finishes takes the next) give what
+    """20 orbits in one queue of 8 lanes (a lane whose orbit finishes takes the next) give what
     the same orbits give in queues that fit their lanes, orbit by orbit: the targets, r0 from
     0.002 to 0.03 m, take different numbers of sub-steps, and some cannot be followed."""
     n = 20
@@ -191,11 +191,11 @@ def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
     p_src = tc.Params(**{**fields, "r0": np.full(n, 0.012)})
     p_tgt = tc.Params(**{**fields, "r0": np.linspace(0.002, 0.03, n), "trig": np.linspace(-0.6, 0.26, n)})
     whole, starts = tracked_attractors(qs, ones, p_src, p_tgt)
-    halves = [
+    parts = [  # quarters: 5 orbits each, within the 8 lanes
         tracked_attractors(qs[h], ones[h], *(jax.tree_util.tree_map(lambda a, h=h: a[h], p) for p in (p_src, p_tgt)))
-        for h in (slice(0, 10), slice(10, n))
+        for h in (slice(i, i + 5) for i in range(0, n, 5))
     ]
-    status = np.concatenate([h[0].status for h in halves])
+    status = np.concatenate([h[0].status for h in parts])
     np.testing.assert_array_equal(whole.status, status)
     assert 0 < np.sum(status == tc.Status.OK) < n  # a mix of arrivals and orbits left to the walks
     # Lanes round differently in the last bits (XLA's elemental emitters, ``hybrid/programs.py``), and
@@ -203,9 +203,9 @@ def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
     # carried over from a lane's previous target would be off by its whole sub-step.
     for name in ("q", "max_abs_eig", "speed"):
         np.testing.assert_allclose(
-            getattr(whole, name), np.concatenate([getattr(h[0], name) for h in halves]), atol=1e-7
+            getattr(whole, name), np.concatenate([getattr(h[0], name) for h in parts]), atol=1e-7
         )
-    np.testing.assert_allclose(starts, np.concatenate([h[1] for h in halves]), atol=1e-7)
+    np.testing.assert_allclose(starts, np.concatenate([h[1] for h in parts]), atol=1e-7)
 
 
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):

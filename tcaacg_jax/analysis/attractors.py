@@ -370,7 +370,7 @@ def _track_batch(qs, p_src, p_tgt, n, period, config, lanes):
 
 
 def tracked_attractors(
-    qs, periods, p_src, p_tgt, config: SolverConfig = DEFAULT_CONFIG, lanes: int = 16, queue: int = 128
+    qs, periods, p_src, p_tgt, config: SolverConfig = DEFAULT_CONFIG, lanes: int = 8, queue: int = 128
 ) -> tuple[Attractor, np.ndarray]:
     """Step 1 of ``continued_attractors``: the neighbour's orbit followed to each target.
 
@@ -378,7 +378,10 @@ def tracked_attractors(
     stable (status OK), else status ``APERIODIC``; ``starts`` (n, 3) the state step 2 walks from,
     the tracked state where tracking arrived, else ``qs``. Per period, queues of at most
     ``queue`` orbits tracked ``lanes`` at a time (``continuation.track_queue``; the queue padded
-    to ``queue`` rows and the period traced, so one program serves every group size and period)."""
+    to ``queue`` rows and the period traced, so one program serves every group size and period).
+    8 lanes, not 16: most queues of a wave hold few orbits (on the paper's 161 x 91 grid 16 lanes
+    were 55 % busy, 14 % for period 8), and the paper-grid atlas tracked in 0.73x the time, its
+    results equal bit for bit (README, "Atlas throughput")."""
     qs = np.asarray(qs, np.float64)
     periods = np.asarray(periods)
     n = len(qs)
