@@ -235,6 +235,22 @@ def test_dask_local_cluster_gives_the_same_atlas(base, seeds, one_chunk):
     assert_same_atlas(out, one_chunk)
 
 
+def test_a_sweep_on_workers_warms_each_worker_up_before_the_first_chunk():
+    from tcaacg_jax.analysis.atlas import WARM_UP_KINDS, solve_chunk, sweep, warm_up
+
+    class Recording(InProcessExecutor):  # runs each task at once, so a broken warm-up raises here
+        calls = []
+
+        def submit(self, fn, /, *args, **kwargs):
+            self.calls.append((fn, args[0]))
+            return super().submit(fn, *args, **kwargs)
+
+    ds = sweep({"trig": [-0.25]}, {"k": 100.0, "r0": 0.11}, workers=2, executor=Recording(), progress=False)
+    assert Recording.calls[:2] == [(warm_up, kind) for kind in WARM_UP_KINDS]
+    assert all(fn is solve_chunk for fn, _ in Recording.calls[2:]) and len(Recording.calls) > 2
+    assert int(ds["status"].values[0]) == tc.Status.OK
+
+
 def test_paper_numbers_and_the_breakdown_read_the_atlas_by_the_papers_definitions():
     import xarray as xr
 

@@ -130,6 +130,23 @@ def solve_chunk(
     return out
 
 
+WARM_UP_KINDS = ("track", "settle")  # the kinds whose programs a worker loads before the first wave
+
+
+def warm_up(kind: str, walker: Params) -> None:
+    """Load or compile the programs of ``kind`` chunks in this process, by solving one chunk of
+    one point of that kind at the scalar ``walker`` from ``search.default_start`` (two steps of
+    walk: the step counts are traced, so the programs are those of any chunk); its result is
+    unused. ``sweep`` runs it in each worker while it searches the seed, so that the workers'
+    start (spawning, imports, programs) overlaps the search and each program is compiled by one
+    worker, not by each in turn on the first wave's critical path."""
+    from .search import default_start
+
+    fields = {f: np.full(1, float(getattr(walker, f))) for f in FIELDS}
+    q = default_start(walker)[None]
+    solve_chunk(kind, q, np.ones(1, np.int64), fields, fields, walker.mode, 2, walker.pushoff_timing)
+
+
 def _neighbours(index, shape):
     """The grid points next to ``index`` (diagonals included), in 1-D or 2-D."""
     for step in np.ndindex(*(3,) * len(shape)):
@@ -435,23 +452,32 @@ def sweep(
     shape = tuple(len(axes[n]) for n in names)
     cells = sorted(np.ndindex(shape), key=lambda ij: sum((i - (n - 1) / 2) ** 2 for i, n in zip(ij, shape)))
     quarter = max(1, len(cells) // 4)
-    # The three cells nearest the centre, then every quarter of the grid, each once.
-    for seed in dict.fromkeys(cells[:3] + cells[quarter::quarter]):
-        base = Params(
-            mode=mode, pushoff_timing=pushoff_timing, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, seed)}
+
+    def walker(cell):
+        return Params(
+            mode=mode, pushoff_timing=pushoff_timing, **scalars, **{n: float(axes[n][i]) for n, i in zip(names, cell)}
         )
-        if log is not None:
-            log("seed: searching a gait at " + ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, seed)))
-        gait = find_gait(base)
-        if gait.status == "ok":
-            break
-    else:
-        raise ValueError("no gait found near the grid centre to continue from; choose ranges around a walking point")
 
     own = executor is None and workers > 1
     if own:
         executor = process_pool(workers)
+    if workers > 1:
+        # The workers start (and load or compile their programs) while this process searches.
+        for w in range(workers):
+            executor.submit(warm_up, WARM_UP_KINDS[w % len(WARM_UP_KINDS)], walker(cells[0]))
     try:
+        # The three cells nearest the centre, then every quarter of the grid, each once.
+        for seed in dict.fromkeys(cells[:3] + cells[quarter::quarter]):
+            base = walker(seed)
+            if log is not None:
+                log("seed: searching a gait at " + ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, seed)))
+            gait = find_gait(base)
+            if gait.status == "ok":
+                break
+        else:
+            raise ValueError(
+                "no gait found near the grid centre to continue from; choose ranges around a walking point"
+            )
         result = atlas(
             base,
             axes,
