@@ -133,6 +133,11 @@ def solve_chunk(
     return out
 
 
+def _rows_of(walker: Params, n: int) -> dict:
+    """The fields of the scalar ``walker`` as ``n`` equal rows, as ``solve_chunk`` takes them."""
+    return {f: np.full(n, float(getattr(walker, f))) for f in FIELDS}
+
+
 WARM_UP_KINDS = ("track", "settle")  # the kinds whose programs a worker loads before the first wave
 
 
@@ -145,7 +150,7 @@ def warm_up(kind: str, walker: Params) -> None:
     worker, not by each in turn on the first wave's critical path."""
     from .search import default_start
 
-    fields = {f: np.full(1, float(getattr(walker, f))) for f in FIELDS}
+    fields = _rows_of(walker, 1)
     q = default_start(walker)[None]
     solve_chunk(kind, q, np.ones(1, np.int64), fields, fields, walker.mode, 2, walker.pushoff_timing)
 
@@ -215,7 +220,7 @@ def atlas(
         progress = None  # False or None: no progress report
 
     def point_fields(points):
-        fields = {f: np.full(len(points), float(getattr(base, f))) for f in FIELDS}
+        fields = _rows_of(base, len(points))
         for n, v in zip(names, values):
             fields[n] = v[[ij[names.index(n)] for ij in points]]
         return fields
