@@ -26,11 +26,19 @@ a ``concurrent.futures.Executor`` (in-process by default). With
 ``store=DIR`` each finished chunk is written to ``DIR`` as it completes (atomically, with a
 checksum: ``store.py``), and a rerun with the same grid and store loads finished chunks instead
 of recomputing them (the waves are deterministic, so an interrupted sweep resumes where it
-stopped).
+stopped); the result grids are then memory-mapped files in ``DIR`` (``_grids``), and a wave
+submits at most ``IN_FLIGHT`` chunks ahead of the one it merges, so that the host's own memory
+does not grow with the grid (10^6 points: ``benchmarks/bench_atlas_host.py``).
+
+The host keeps a wave as arrays of flat grid indices (row-major, so sorted indices are sorted
+points), its sources beside them; its bookkeeping is vectorised, so it costs seconds at 10^6
+points, where the real chunks cost hours.
 """
 
 import os
 import sys
+import tempfile
+from collections import deque
 from concurrent.futures import Executor, Future
 from pathlib import Path
 
@@ -155,12 +163,54 @@ def warm_up(kind: str, walker: Params) -> None:
     solve_chunk(kind, q, np.ones(1, np.int64), fields, fields, walker.mode, 2, walker.pushoff_timing)
 
 
-def _neighbours(index, shape):
-    """The grid points next to ``index`` (diagonals included), in 1-D or 2-D."""
-    for step in np.ndindex(*(3,) * len(shape)):
-        nb = tuple(i + d - 1 for i, d in zip(index, step))
-        if nb != tuple(index) and all(0 <= a < n for a, n in zip(nb, shape)):
-            yield nb
+# Chunks submitted ahead of the one being merged: enough that the workers never wait for the host,
+# few enough that a wave of a 10^6-point grid does not hold every chunk's inputs and outputs at once.
+IN_FLIGHT = 64
+
+
+def _grids(shape: tuple, folder) -> dict:
+    """The atlas's result grids (``OUTPUTS``, ``attempts``, ``searched``): ``status`` -1 (not
+    computed yet), the rest zero. With a store ``folder`` each is a memory-mapped file in it,
+    unlinked at once where the system allows (POSIX: the mapping outlives the name, so a killed
+    sweep leaves nothing behind), so that the grids live in the page cache, which the system can
+    write out, not in the process's own memory."""
+    kinds = {name: np.float64 for name in OUTPUTS} | {"status": np.int64, "period": np.int64}
+    kinds |= {"pushoff_class": np.int64, "attempts": np.int64, "searched": bool}
+    grids = {}
+    for name, dtype in kinds.items():
+        grid_shape = shape + ((3,) if name == "q" else ())
+        if folder is None:
+            grids[name] = np.zeros(grid_shape, dtype)
+        else:
+            fd, path = tempfile.mkstemp(dir=folder, prefix=f".grid-{name}.", suffix=".tmp.npy")
+            os.close(fd)
+            grids[name] = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=grid_shape)
+            try:
+                os.unlink(path)
+            except OSError:  # (Windows) kept until the store's stale temporaries are removed
+                pass
+    grids["status"][...] = -1
+    return grids
+
+
+def _nearest(points: np.ndarray, candidates: np.ndarray, block: int = 4096) -> np.ndarray:
+    """For each of ``points`` (n, d) the row of ``candidates`` (m, d) at the least Euclidean
+    distance, the first such row on ties (integer grid indices, so distances compare exactly),
+    ``block`` points at a time."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(candidates)
+    out = np.empty(len(points), np.int64)
+    for lo in range(0, len(points), block):
+        at = points[lo : lo + block]
+        distance, _ = tree.query(at)
+        # Grid distances are square roots of integers, so the next larger one is at least
+        # 1/(2 sqrt(D + 1)) away: well above the slack.
+        squared = np.rint(distance**2).astype(np.int64)
+        for i, near in enumerate(tree.query_ball_point(at, distance + 1e-6)):
+            near = np.asarray(near, np.int64)
+            out[lo + i] = near[np.sum((candidates[near] - at[i]) ** 2, axis=1) == squared[i]].min()
+    return out
 
 
 def atlas(
@@ -179,7 +229,9 @@ def atlas(
     of the walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices (``(i,)`` or
     ``(i, j)``) to a start state (period 1) or a ``(state, period)`` pair of a gait there.
     Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
-    ``attempts`` and ``searched``. ``workers``: how many chunks the executor runs at once.
+    ``attempts`` and ``searched``; with ``store``, memory-mapped files in it (``_grids``), so a
+    process's memory does not grow with the grid: it holds the wave's indices (16 bytes a point)
+    and at most ``IN_FLIGHT`` chunks. ``workers``: how many chunks the executor runs at once.
     ``progress``: ``True`` for a tqdm progress bar, a callable ``progress(done, total)`` called
     after every chunk, or False/None for none: ``done`` counts the points with a result and the
     points searched, ``total`` the grid's points plus those the search has been given (it grows
@@ -199,13 +251,15 @@ def atlas(
         store.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(store)
 
-    result = {name: np.zeros(shape + ((3,) if name == "q" else ()), np.float64) for name in OUTPUTS}
-    result["status"] = np.full(shape, -1, np.int64)  # -1: not computed yet
-    result["period"] = np.zeros(shape, np.int64)
-    result["pushoff_class"] = np.zeros(shape, np.int64)
-    attempts = np.zeros(shape, np.int64)
-    searched = np.zeros(shape, bool)
     total = int(np.prod(shape))
+    result = _grids(shape, store)
+    # The same grids flat: a wave is an array of flat indices (row-major, so sorting them sorts
+    # the points as tuples), its sources too, seeds as -1 - (their place in ``seeds``).
+    grid = {name: a.reshape((total,) + a.shape[len(shape) :]) for name, a in result.items()}
+    seed_q = np.array([np.asarray(q, np.float64) for q, _ in seeds.values()]).reshape(len(seeds), 3)
+    seed_period = np.array([int(p) for _, p in seeds.values()], np.int64)
+    seed_points = np.array([np.ravel_multi_index(ij, shape) for ij in seeds], np.int64)
+    done = 0  # points with a result, plus points searched (progress)
     bar = None
     if progress is True:
         from tqdm.auto import tqdm
@@ -219,163 +273,186 @@ def atlas(
     elif not callable(progress):
         progress = None  # False or None: no progress report
 
+    def coordinates(points):  # flat indices -> (n, ndim) grid indices
+        return np.stack(np.unravel_index(points, shape), axis=1).astype(np.int64)
+
     def point_fields(points):
         fields = _rows_of(base, len(points))
-        for n, v in zip(names, values):
-            fields[n] = v[[ij[names.index(n)] for ij in points]]
+        for n, v, i in zip(names, values, np.unravel_index(points, shape)):
+            fields[n] = v[i]
         return fields
+
+    def counted(points):
+        return int(np.sum(grid["status"][points] >= 0) + np.sum(grid["searched"][points]))
 
     to_search = 0  # points given to the search so far (progress)
 
-    def run_chunks(wave, kind, groups, inputs, merge, size=chunk_size):
-        """Solve the grid points of ``groups`` (lists of points) in chunks of ``kind`` tasks
-        (``solve_chunk``), each loaded from the store when it holds it; ``inputs(points) ->
-        (qs, periods, sources)``; ``merge(points, out)`` takes each chunk's outputs, in order."""
+    def run_chunks(wave, kind, points, groups, inputs, merge, size=chunk_size):
+        """Solve the grid points ``points`` (flat indices) in chunks of ``kind`` tasks
+        (``solve_chunk``) cut from ``groups`` (arrays of places in ``points``), each chunk loaded
+        from the store when it holds it; ``inputs(places) -> (qs, periods, source points)``;
+        ``merge(places, out)`` takes each chunk's outputs, in order."""
         chunks = []
-        for points in groups:
+        for places in groups:
             # Each group in at least one chunk per worker: continuation waves are often smaller
             # than a chunk, and the workers should share the costly groups.
-            n_chunks = max(-(-len(points) // size), min(workers, -(-len(points) // MIN_SHARE)))
-            chunks += [[points[i] for i in c] for c in np.array_split(np.arange(len(points)), n_chunks)]
+            n_chunks = max(-(-len(places) // size), min(workers, -(-len(places) // MIN_SHARE)))
+            chunks += np.array_split(places, n_chunks)
         # A chunk file holds its grid points too, so that it is read only as those points' results.
         keys = OUTPUTS + EXTRA_OUTPUTS[kind] + ("points",)
-        futures = []
-        for c, chunk in enumerate(chunks):
-            path = None if store is None else store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
-            out = None if path is None else load_chunk(path, keys, len(chunk), {"points": np.array(chunk)})
-            if out is not None:
-                futures.append((chunk, path, out, None))
-                continue
-            qs, periods, sources = inputs(chunk)
-            task = (
-                kind,
-                qs,
-                periods,
-                point_fields(sources),
-                point_fields(chunk),
-                base.mode,
-                n_iter,
-                base.pushoff_timing,
-            )
-            futures.append((chunk, path, None, executor.submit(solve_chunk, *task)))
-        for chunk, path, out, future in futures:
+        pending = deque()
+
+        def finish():
+            nonlocal done
+            places, path, out, future = pending.popleft()
             if future is not None:
                 out = future.result()
                 if path is not None:
-                    save_chunk(path, {**out, "points": np.array(chunk)})
-            merge(chunk, out)
+                    save_chunk(path, {**out, "points": coordinates(points[places])})
+            before = counted(points[places])
+            merge(places, out)
+            done += counted(points[places]) - before
             if progress is not None:
-                progress(int(np.sum(result["status"] >= 0) + np.sum(searched)), total + to_search)
+                progress(done, total + to_search)
 
-    def keep(ij, out, k):
-        if result["status"][ij] != Status.OK:
-            for name in OUTPUTS:
-                result[name][ij] = out[name][k]
+        for c, places in enumerate(chunks):
+            path = None if store is None else store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
+            expect = {"points": coordinates(points[places])}
+            out = None if path is None else load_chunk(path, keys, len(places), expect)
+            if out is not None:
+                pending.append((places, path, out, None))
+            else:
+                qs, periods, sources = inputs(places)
+                task = (
+                    kind,
+                    qs,
+                    periods,
+                    point_fields(sources),
+                    point_fields(points[places]),
+                    base.mode,
+                    n_iter,
+                    base.pushoff_timing,
+                )
+                pending.append((places, path, None, executor.submit(solve_chunk, *task)))
+            if len(pending) > IN_FLIGHT:
+                finish()
+        while pending:
+            finish()
 
-    def run_wave(wave, starts, kind):
-        """``starts``: {target index: source index, or None for a seed} (kinds "continue" and
-        "bridge": the latter walks from the source's orbit without tracking it), or {target
-        index: None} (kind "search")."""
+    def keep(points, out, rows):
+        """Take the outputs ``rows`` of ``out`` for ``points`` (the same length), where no gait is yet."""
+        new = grid["status"][points] != Status.OK
+        for name in OUTPUTS:
+            grid[name][points[new]] = out[name][rows[new]]
+
+    def run_wave(wave, targets, sources, kind):
+        """``targets``: the wave's points; ``sources``: where each one's orbit is continued from
+        (kinds "continue" and "bridge": the latter walks from the source's orbit without
+        tracking it), unused for kind "search"."""
         nonlocal to_search
         if kind == "search":
+            points = np.sort(targets)
 
-            def merge_search(chunk, out):
-                for k, ij in enumerate(chunk):
-                    searched[ij] = True
-                    if out["found"][k] or result["status"][ij] < 0:  # else keep the code continuation gave
-                        keep(ij, out, k)
+            def merge_search(places, out):
+                grid["searched"][points[places]] = True
+                # A point the search found nothing at keeps the code continuation gave it.
+                rows = np.flatnonzero(out["found"] | (grid["status"][points[places]] < 0))
+                keep(points[places[rows]], out, rows)
 
-            blank = lambda chunk: (np.zeros((len(chunk), 3)), np.ones(len(chunk), np.int64), chunk)  # noqa: E731
+            blank = lambda places: (np.zeros((len(places), 3)), np.ones(len(places), np.int64), points[places])  # noqa: E731
             # find_gait runs point by point, so small chunks cost nothing in speed and report
             # progress (and reach the store) every few points.
-            to_search += len(starts)
-            run_chunks(wave, "search", [sorted(starts)], blank, merge_search, size=min(chunk_size, MIN_SHARE))
+            to_search += len(points)
+            groups = [np.arange(len(points))]
+            run_chunks(wave, "search", points, groups, blank, merge_search, size=min(chunk_size, MIN_SHARE))
             return
 
-        def source(ij):  # (state, period) of the orbit continued to ij
-            return seeds[ij] if starts[ij] is None else (result["q"][starts[ij]], result["period"][starts[ij]])
-
+        # The (state, period) of the orbit continued to each target, and the walker it belongs to.
+        seeded = sources < 0
+        seed = np.where(seeded, -1 - sources, 0)
+        solved = np.where(seeded, 0, sources)
+        q = np.where(seeded[:, None], seed_q[seed], grid["q"][solved])
+        period = np.where(seeded, seed_period[seed], grid["period"][solved])
+        walker = np.where(seeded, targets, sources)
         # Step 1, tracking, chunked per period of the orbit followed (its cost grows with the
         # period, and the blocks of a period are vmapped together), the longest periods first so
         # that they start first; step 2, the walks, for every point of the wave where the orbit
         # did not arrive stable, chunked afresh so that the wave's walks share blocks and workers.
-        order = sorted(starts, key=lambda ij: (-int(source(ij)[1]), ij))
-        periods = [int(source(ij)[1]) for ij in order]
-        by_period = [[ij for ij, p in zip(order, periods) if p == period] for period in dict.fromkeys(periods)]
-        untracked = {}  # {point: start state} where the orbit did not arrive stable
+        order = np.lexsort((targets, -period))
+        untracked = np.zeros(len(targets), bool)  # where the orbit did not arrive stable
+        start = q.copy()  # where step 2 begins
 
-        def track_inputs(chunk):
-            qs, periods = zip(*(source(ij) for ij in chunk))
-            return np.stack(qs), np.array(periods, np.int64), [ij if starts[ij] is None else starts[ij] for ij in chunk]
-
-        def merge_track(chunk, out):
-            for k, ij in enumerate(chunk):
-                attempts[ij] += 1
-                if out["status"][k] == Status.OK:
-                    keep(ij, out, k)
-                else:
-                    untracked[ij] = out["start"][k]  # where step 2 begins
-
-        def merge_settle(chunk, out):
-            for k, ij in enumerate(chunk):
-                keep(ij, out, k)
+        def merge_track(places, out):
+            grid["attempts"][targets[places]] += 1
+            arrived = out["status"] == Status.OK
+            keep(targets[places[arrived]], out, np.flatnonzero(arrived))
+            untracked[places[~arrived]] = True
+            start[places[~arrived]] = out["start"][~arrived]
 
         if kind == "bridge":
-            for ij in order:
-                attempts[ij] += 1
-                untracked[ij] = np.array(source(ij)[0])
+            grid["attempts"][targets] += 1
+            untracked[:] = True
         else:
-            run_chunks(wave, "track", by_period, track_inputs, merge_track)
-        if untracked:
-            rest = [ij for ij in order if ij in untracked]
-            run_chunks(
-                wave,
-                "settle",
-                [rest],
-                lambda chunk: (np.stack([untracked[ij] for ij in chunk]), None, chunk),
-                merge_settle,
-            )
+            by_period = [order[period[order] == p] for p in np.unique(period)[::-1]]
+            track = lambda places: (q[places], period[places], walker[places])  # noqa: E731
+            run_chunks(wave, "track", targets, by_period, track, merge_track)
+        rest = order[untracked[order]]
+        if len(rest):
+            settle = lambda places: (start[places], None, targets[places])  # noqa: E731
+            merge_settle = lambda places, out: keep(targets[places], out, np.arange(len(places)))  # noqa: E731
+            run_chunks(wave, "settle", targets, [rest], settle, merge_settle)
 
-    def next_wave(solved_now):
-        starts = {}
-        for ij in solved_now:
-            for nb in _neighbours(ij, shape):
-                if result["status"][nb] != Status.OK and attempts[nb] < 2 and nb not in starts:
-                    starts[nb] = ij
-        return starts
+    offsets = [np.array(step) - 1 for step in np.ndindex(*(3,) * len(shape)) if any(s != 1 for s in step)]
 
-    wave, kind, starts = 0, "continue", {ij: None for ij in seeds}
-    while starts:
-        run_wave(wave, starts, kind)
+    def next_wave(solved):
+        """Every neighbour (8-way) of the points ``solved`` (in order) without a gait and tried
+        fewer than twice, continued from the first of ``solved`` next to it (in the offsets'
+        order around each): (targets in the order found, their sources)."""
+        at = coordinates(solved)
+        found, source, rank = [], [], []
+        for o, offset in enumerate(offsets):
+            nb = at + offset
+            inside = np.all((nb >= 0) & (nb < np.array(shape)), axis=1)
+            flat = np.ravel_multi_index(tuple(nb[inside].T), shape)
+            open_ = (grid["status"][flat] != Status.OK) & (grid["attempts"][flat] < 2)
+            found.append(flat[open_])
+            source.append(solved[inside][open_])
+            rank.append(np.flatnonzero(inside)[open_] * len(offsets) + o)
+        found, source, rank = (np.concatenate(a).astype(np.int64) for a in (found, source, rank))
+        by_rank = np.argsort(rank)
+        _, first = np.unique(found[by_rank], return_index=True)
+        pick = by_rank[np.sort(first)]
+        return found[pick], source[pick]
+
+    wave, kind = 0, "continue"
+    targets, sources = seed_points, -1 - np.arange(len(seeds), dtype=np.int64)
+    while len(targets):
+        run_wave(wave, targets, sources, kind)
         wave += 1
-        starts = next_wave([ij for ij in starts if result["status"][ij] == Status.OK])
+        targets, sources = next_wave(targets[grid["status"][targets] == Status.OK])
         kind = "continue"
-        if starts:
+        if len(targets):
             continue
-        solved = np.argwhere(result["status"] == Status.OK)
-        untried = [tuple(ij) for ij in np.argwhere(attempts == 0)]
-        if untried and len(solved):
+        solved = np.flatnonzero(grid["status"] == Status.OK)
+        untried = np.flatnonzero(grid["attempts"] == 0)
+        if len(untried) and len(solved):
             # A bridging wave: every point no wave reached walks from the nearest solved point's
             # orbit; the waves then go on from what it solved (regions cut off by a band without
             # gaits). Tracking those orbits across the band failed at every one of the paper
             # grid's 4,428 such points and took 42 % of its atlas (README, "Atlas throughput").
-            for ij in untried:
-                starts[ij] = tuple(solved[np.argmin(np.sum((solved - np.asarray(ij)) ** 2, axis=1))])
-            kind = "bridge"
-        elif untried:
+            targets, kind = untried, "bridge"
+            sources = solved[_nearest(coordinates(untried), coordinates(solved))]
+        elif len(untried):
             # No gait anywhere yet, so nothing to continue from: every point no wave reached
             # walks from the state of the nearest seed, and so gets a code of its own.
-            for ij in untried:
-                seeds[ij] = seeds[min(seeds, key=lambda s: sum((a - b) ** 2 for a, b in zip(s, ij)))]
-                starts[ij] = None
+            targets = untried
+            sources = -1 - _nearest(coordinates(untried), coordinates(seed_points))
         elif search:
             # The last resort, what ``tcaacg walk`` does, at every point still without a gait.
-            starts = {tuple(ij): None for ij in np.argwhere((result["status"] != Status.OK) & ~searched)}
-            kind = "search"
+            targets = np.flatnonzero((grid["status"] != Status.OK) & ~grid["searched"])
+            sources, kind = np.zeros_like(targets), "search"
     if bar is not None:
         bar.close()
-    result["attempts"] = attempts
-    result["searched"] = searched
     return result
 
 

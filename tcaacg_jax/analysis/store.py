@@ -26,6 +26,7 @@ versions of the numerical libraries it runs on. A chunk file can also hold what 
 of the right name but for other points is recomputed, not read.
 """
 
+import functools
 import hashlib
 import json
 import sys
@@ -111,6 +112,14 @@ def _plain(value):
     return type(value).__qualname__
 
 
+@functools.cache
+def _versions() -> dict:
+    """The versions of the libraries a result depends on (read once: a megabyte of metadata parsing)."""
+    from importlib.metadata import version
+
+    return {lib: version(lib) for lib in ("tcaacg_jax", "jax", "diffrax", "equinox")}
+
+
 def store_key(spec: dict, config=None) -> str:
     """A short hash (12 hex digits) naming a sweep's chunk files, so one store holds several sweeps.
 
@@ -118,8 +127,6 @@ def store_key(spec: dict, config=None) -> str:
     to it are added the solver settings ``config`` (default: the map's ``DEFAULT_CONFIG``), a
     hash of the package's source and the versions of tcaacg_jax, jax, diffrax and equinox, so
     that a store written with other settings or code is never read as this sweep's results."""
-    from importlib.metadata import version
-
     from ..hybrid.poincare import DEFAULT_CONFIG
     from ..hybrid.programs import source_hash
 
@@ -127,6 +134,6 @@ def store_key(spec: dict, config=None) -> str:
         **spec,
         "solver_settings": solver_settings(DEFAULT_CONFIG if config is None else config),
         "source": source_hash(),
-        "versions": {lib: version(lib) for lib in ("tcaacg_jax", "jax", "diffrax", "equinox")},
+        "versions": _versions(),
     }
     return hashlib.sha1(json.dumps(full, sort_keys=True).encode()).hexdigest()[:12]

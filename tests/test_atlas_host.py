@@ -1,0 +1,98 @@
+"""The atlas's host side at scale, its chunks answered by a rule (``atlas_standin.py``) so that
+grids of 10^4 points run in seconds: with a store the result grids live in memory-mapped files,
+not in the process's memory; a wave holds at most ``IN_FLIGHT`` chunks; the nearest solved point
+of a bridging wave is the first nearest, as a brute-force search finds it."""
+
+import tracemalloc
+
+import numpy as np
+import pytest
+from atlas_standin import StandIn
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import tcaacg_jax as tc
+from tcaacg_jax.analysis import atlas as atlas_module
+from tcaacg_jax.analysis.atlas import _nearest, atlas
+
+N = 120  # a 120 x 120 grid: 14,400 points, the paper grid's size
+AXES = {"r0": np.linspace(0.0, 0.16, N), "trig": np.linspace(-0.35, -0.15, N)}
+SEED = {(80, 60): np.zeros(3)}
+
+
+def traced_growth(**kwargs):
+    """(the result on a 120 x 120 grid, how many bytes a point the peak of Python's traced
+    allocations during the atlas grows by from a 60 x 60 grid to it): what the host holds for
+    the grid, without what it holds for any sweep (imports, the store's key). At most 4 chunks
+    of 64 points are in flight, and every point is inside the rule's ellipse, so the waves reach
+    all of them and no bridging wave holds most of the grid."""
+    import scipy.spatial  # noqa: F401 (the bridging wave's; imported once, outside the measure)
+
+    peaks = []
+    for n in (60, 60, 120):  # the first run imports what sweeps import once
+        inside = {"r0": np.linspace(0.04, 0.12, n), "trig": np.linspace(-0.3, -0.2, n)}
+        tracemalloc.start()
+        try:
+            out = atlas(
+                tc.Params(),
+                inside,
+                {(n // 2, n // 3): np.zeros(3)},
+                chunk_size=64,
+                executor=StandIn(band=False),
+                search=False,
+                **kwargs,
+            )
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    return out, (peaks[2] - peaks[1]) / (120**2 - 60**2)
+
+
+def test_with_a_store_the_result_grids_are_files_not_process_memory(tmp_path, monkeypatch):
+    monkeypatch.setattr(atlas_module, "IN_FLIGHT", 4)
+    in_memory, held = traced_growth()
+    streamed, held_with_store = traced_growth(store=tmp_path)
+    assert held >= 121  # the grids: 121 bytes a point (test_atlas.py)
+    assert held_with_store < 20  # the waves' indices and the chunks in flight
+    assert all(isinstance(a, np.memmap) for a in streamed.values())
+    assert not list(tmp_path.glob(".grid-*"))  # unlinked at once: a killed sweep leaves none behind
+    for name, grid in in_memory.items():
+        np.testing.assert_array_equal(streamed[name], grid, err_msg=name)
+    assert np.sum(streamed["status"] == tc.Status.OK) > 120**2 / 2 and streamed["attempts"].min() > 0
+
+
+def test_a_wave_holds_at_most_in_flight_chunks(monkeypatch):
+    """A bridging wave of about 7,000 points in chunks of 4: some 1,700 chunks, but never more than
+    ``IN_FLIGHT`` submitted and not yet merged (each merge reports progress)."""
+    monkeypatch.setattr(atlas_module, "IN_FLIGHT", 16)
+
+    class Counting(StandIn):
+        submitted = merged = most = 0
+
+        def submit(self, *args):
+            Counting.submitted += 1
+            Counting.most = max(Counting.most, Counting.submitted - Counting.merged)
+            return super().submit(*args)
+
+    def progress(done, total):
+        Counting.merged += 1
+
+    out = atlas(tc.Params(), AXES, SEED, chunk_size=4, executor=Counting(), progress=progress, search=False)
+    assert Counting.submitted > 1000 and Counting.most == 16 + 1
+    assert np.all(out["status"] >= 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 2))
+def test_the_nearest_solved_point_is_the_first_nearest(seed, ndim):
+    rng = np.random.default_rng(seed)
+    candidates = np.unique(rng.integers(0, 12, (rng.integers(1, 40), ndim)), axis=0)  # row-major, as argwhere
+    points = rng.integers(0, 12, (25, ndim))
+    brute = [np.argmin(np.sum((candidates - p) ** 2, axis=1)) for p in points]
+    np.testing.assert_array_equal(_nearest(points, candidates, block=7), brute)
+
+
+@pytest.mark.parametrize("band", [True, False])
+def test_the_waves_reach_every_point(band):
+    out = atlas(tc.Params(), AXES, SEED, chunk_size=256, executor=StandIn(band=band), search=True)
+    assert np.all(out["status"] >= 0) and np.all(out["attempts"] + out["searched"] > 0)
