@@ -803,7 +803,11 @@ def build_parser():
     sweep.add_argument(
         "--iter", type=positive_int, default=120, help="map iterations before deciding the period (default 120)"
     )
-    sweep.add_argument("--store", default=None, help="folder for finished chunks: a rerun resumes from it")
+    sweep.add_argument(
+        "--store",
+        default=None,
+        help="folder for finished chunks (and the result grids, memory-mapped): a rerun resumes from it",
+    )
     sweep.add_argument(
         "--no-search",
         action="store_true",
