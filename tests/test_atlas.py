@@ -48,7 +48,7 @@ def test_atlas_continues_from_the_seed_and_carries_failure_codes(one_chunk, p2_g
 
 
 def test_the_host_holds_121_bytes_a_grid_point(one_chunk):
-    # The README's "Memory against grid size": the host's share of an atlas grows by this much a point.
+    # The README's "Memory against grid size": without a store, the host's share grows by this much a point.
     assert sum(a.nbytes for a in one_chunk.values()) == 121 * one_chunk["status"].size
 
 

@@ -229,9 +229,9 @@ def atlas(
     of the walker ``base`` (a scalar ``Params``); ``seeds`` maps grid indices (``(i,)`` or
     ``(i, j)``) to a start state (period 1) or a ``(state, period)`` pair of a gait there.
     Returns a dict of numpy arrays of the grid's shape (``q`` has a trailing 3) plus
-    ``attempts`` and ``searched``; with ``store``, memory-mapped files in it (``_grids``), so a
-    process's memory does not grow with the grid: it holds the wave's indices (16 bytes a point)
-    and at most ``IN_FLIGHT`` chunks. ``workers``: how many chunks the executor runs at once.
+    ``attempts`` and ``searched``; with ``store``, memory-mapped files in it (``_grids``), so the
+    process's own memory holds only the current wave (its indices and states, about 100 bytes a
+    point of it) and at most ``IN_FLIGHT`` chunks. ``workers``: how many chunks the executor runs at once.
     ``progress``: ``True`` for a tqdm progress bar, a callable ``progress(done, total)`` called
     after every chunk, or False/None for none: ``done`` counts the points with a result and the
     points searched, ``total`` the grid's points plus those the search has been given (it grows

@@ -56,7 +56,7 @@ def remove_older(folder, pattern: str, older_than: float) -> int:
             if now - path.stat().st_mtime > older_than:
                 path.unlink()
                 removed += 1
-        except FileNotFoundError:  # renamed or removed by another process meanwhile
+        except OSError:  # renamed or removed by another process meanwhile, or (Windows) still open
             pass
     return removed
 
