@@ -1,7 +1,8 @@
 """The atlas's host side at scale, its chunks answered by a rule (``atlas_standin.py``) so that
 grids of 10^4 points run in seconds: with a store the result grids live in memory-mapped files,
-not in the process's memory; a wave holds at most ``IN_FLIGHT`` chunks; the nearest solved point
-of a bridging wave is the first nearest, as a brute-force search finds it."""
+not in the process's memory (and in memory, said once, where they cannot be mapped); a wave
+holds at most ``IN_FLIGHT`` chunks; the nearest solved point of a bridging wave is the first
+nearest, as a brute-force search finds it."""
 
 import tracemalloc
 
@@ -96,3 +97,16 @@ def test_the_nearest_solved_point_is_the_first_nearest(seed, ndim):
 def test_the_waves_reach_every_point(band):
     out = atlas(tc.Params(), AXES, SEED, chunk_size=256, executor=StandIn(band=band), search=True)
     assert np.all(out["status"] >= 0) and np.all(out["attempts"] + out["searched"] > 0)
+
+
+def test_grids_that_cannot_be_mapped_stay_in_memory(tmp_path, monkeypatch, capsys):
+    def no_space(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atlas_module, "_mapped", no_space)
+    out = atlas(tc.Params(), AXES, SEED, chunk_size=256, executor=StandIn(), store=tmp_path, search=False)
+    message = capsys.readouterr().err.strip().splitlines()
+    assert message == [
+        f"store: the result grids are kept in memory, not in {tmp_path} ([Errno 28] No space left on device)"
+    ]
+    assert not isinstance(out["status"], np.memmap) and np.all(out["status"] >= 0)

@@ -170,27 +170,43 @@ IN_FLIGHT = 64
 
 def _grids(shape: tuple, folder) -> dict:
     """The atlas's result grids (``OUTPUTS``, ``attempts``, ``searched``): ``status`` -1 (not
-    computed yet), the rest zero. With a store ``folder`` each is a memory-mapped file in it,
-    unlinked at once where the system allows (POSIX: the mapping outlives the name, so a killed
-    sweep leaves nothing behind), so that the grids live in the page cache, which the system can
-    write out, not in the process's own memory."""
+    computed yet), the rest zero. With a store ``folder`` each is a memory-mapped file in it
+    (``_mapped``), so that the grids live in the page cache, which the system can write out, not
+    in the process's own memory; where that fails (no space, no memory maps on that file system)
+    they are kept in memory, said once on stderr."""
     kinds = {name: np.float64 for name in OUTPUTS} | {"status": np.int64, "period": np.int64}
     kinds |= {"pushoff_class": np.int64, "attempts": np.int64, "searched": bool}
-    grids = {}
-    for name, dtype in kinds.items():
-        grid_shape = shape + ((3,) if name == "q" else ())
-        if folder is None:
-            grids[name] = np.zeros(grid_shape, dtype)
-        else:
-            fd, path = tempfile.mkstemp(dir=folder, prefix=f".grid-{name}.", suffix=".tmp.npy")
-            os.close(fd)
-            grids[name] = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=grid_shape)
-            try:
-                os.unlink(path)
-            except OSError:  # (Windows) kept until the store's stale temporaries are removed
-                pass
+    shapes = {name: shape + ((3,) if name == "q" else ()) for name in kinds}
+    grids = None
+    if folder is not None:
+        try:
+            grids = {name: _mapped(folder, name, shapes[name], dtype) for name, dtype in kinds.items()}
+        except OSError as error:
+            print(f"store: the result grids are kept in memory, not in {folder} ({error})", file=sys.stderr)
+    if grids is None:
+        grids = {name: np.zeros(shapes[name], dtype) for name, dtype in kinds.items()}
     grids["status"][...] = -1
     return grids
+
+
+def _mapped(folder, name: str, shape: tuple, dtype) -> np.ndarray:
+    """A zeroed array in a new file of ``folder``, memory-mapped. Its blocks are allocated at once
+    (``posix_fallocate``), so that a full disk fails here, not as a bus error at a later write;
+    the file is unlinked at once where the system allows (POSIX: the mapping outlives the name,
+    so a killed sweep leaves nothing behind; elsewhere it is a stale temporary of ``files.py``)."""
+    fd, path = tempfile.mkstemp(dir=folder, prefix=f".grid-{name}.", suffix=".tmp.npy")
+    os.close(fd)
+    try:
+        grid = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+        if hasattr(os, "posix_fallocate"):
+            with open(path, "rb+") as f:
+                os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
+    finally:
+        try:
+            os.unlink(path)
+        except OSError:  # (Windows) still open: removed later, once stale
+            pass
+    return grid
 
 
 def _nearest(points: np.ndarray, candidates: np.ndarray, block: int = 4096) -> np.ndarray:
