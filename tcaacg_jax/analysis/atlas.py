@@ -320,11 +320,11 @@ def atlas(
 
         def finish():
             nonlocal done
-            places, path, out, future = pending.popleft()
+            places, path, at, out, future = pending.popleft()
             if future is not None:
                 out = future.result()
                 if path is not None:
-                    save_chunk(path, {**out, "points": coordinates(points[places])})
+                    save_chunk(path, {**out, "points": at})
             before = counted(points[places])
             merge(places, out)
             done += counted(points[places]) - before
@@ -332,11 +332,13 @@ def atlas(
                 progress(done, total + to_search)
 
         for c, places in enumerate(chunks):
-            path = None if store is None else store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
-            expect = {"points": coordinates(points[places])}
-            out = None if path is None else load_chunk(path, keys, len(places), expect)
+            path, at, out = None, None, None
+            if store is not None:
+                path = store / f"{key}-wave{wave:04d}-{kind}{c:04d}.npz"
+                at = coordinates(points[places])  # the chunk file's "points", checked when loaded
+                out = load_chunk(path, keys, len(places), {"points": at})
             if out is not None:
-                pending.append((places, path, out, None))
+                pending.append((places, path, at, out, None))
             else:
                 qs, periods, sources = inputs(places)
                 task = (
@@ -349,7 +351,7 @@ def atlas(
                     n_iter,
                     base.pushoff_timing,
                 )
-                pending.append((places, path, None, executor.submit(solve_chunk, *task)))
+                pending.append((places, path, at, None, executor.submit(solve_chunk, *task)))
             if len(pending) > IN_FLIGHT:
                 finish()
         while pending:
