@@ -2,10 +2,15 @@
 emitters, unless the user says otherwise; the mapping count is read, and compiled programs
 are released past the bound, not before; a ``saved`` program is loaded by a new process without
 tracing, equals the function it saves, is keyed by every static input and shape, runs as itself
-under transformations, and is exported again when its file is damaged; programs unused for
-30 days and killed writers' temporaries are deleted."""
+under transformations, and is exported again when its file is damaged; its compiled code is
+kept for the machine, reused by a program that only changed its key, compiled again when
+damaged, and runs in a new process with LAPACK's kernels set up; programs unused for 30 days and
+killed writers' temporaries are deleted."""
 
 import os
+import subprocess
+import sys
+import textwrap
 import time
 
 import equinox as eqx
@@ -84,6 +89,7 @@ def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, mo
     TRACES.clear()
     out = _stepped(q, p, 4)
     assert TRACES and len(list(tmp_path.glob("*.program"))) == 1
+    assert len(list(tmp_path.glob("*.executable"))) == 1  # its code for this machine
     np.testing.assert_allclose(out.parts[0], _plain(q, p, 4), rtol=1e-15)
     assert isinstance(out, Pair) and int(out.parts[1]) == 4
     # As a new process does: nothing in memory (no trace cached either), the file on disk.
@@ -124,6 +130,56 @@ def test_a_damaged_program_file_is_exported_again(tmp_path, monkeypatch):
     TRACES.clear()
     np.testing.assert_allclose(_stepped(q, p, 3).parts[0], _plain(q, p, 3), rtol=1e-15)
     assert TRACES and path.stat().st_size > 50
+
+
+def test_compiled_code_is_reused_by_a_new_key_and_compiled_again_when_damaged(tmp_path, monkeypatch):
+    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
+    monkeypatch.setattr(programs, "_SAVED", {})
+    p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
+    _stepped(q, p, 6)
+    (code,) = tmp_path.glob("*.executable")
+    # An edit of the package keys every program anew; one whose code did not change keeps it.
+    monkeypatch.setattr(programs, "source_hash", lambda: "another source")
+    edited = programs.saved(_stepped.__wrapped__)  # as a new process would key it
+    programs._SAVED.clear()
+    long_ago = time.time() - 86400
+    os.utime(code, (long_ago, long_ago))
+    np.testing.assert_allclose(edited(q, p, 6).parts[0], _plain(q, p, 6), rtol=1e-15)
+    assert len(list(tmp_path.glob("*.program"))) == 2 and list(tmp_path.glob("*.executable")) == [code]
+    assert time.time() - code.stat().st_mtime < 60  # loaded
+    code.write_bytes(code.read_bytes()[:100])
+    programs._SAVED.clear()
+    np.testing.assert_allclose(_stepped(q, p, 6).parts[0], _plain(q, p, 6), rtol=1e-15)
+    assert code.stat().st_size > 1000  # written again
+
+
+def test_saved_code_with_lapack_calls_runs_in_a_new_process(tmp_path):
+    """Loaded as code, a program skips the lowering that sets up LAPACK's kernels on a CPU;
+    run without them, its linear solve crashed the process (SIGSEGV)."""
+    script = tmp_path / "solve.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import jax, jax.numpy as jnp, numpy as np, equinox as eqx
+            import tcaacg_jax
+            from tcaacg_jax.hybrid import programs
+            jax.config.update("jax_compilation_cache_dir", {str(tmp_path / "cache")!r})
+
+            @programs.saved
+            @eqx.filter_jit
+            def solve(a, b):
+                return jnp.linalg.solve(a, b), jnp.linalg.eigvals(a)
+
+            x, eigenvalues = solve(np.array([[2.0, 1.0], [0.0, 4.0]]), np.array([1.0, 2.0]))
+            print(np.asarray(x).tolist(), sorted(np.asarray(eigenvalues).real.tolist()))
+            """
+        )
+    )
+    runs = [subprocess.run([sys.executable, str(script)], capture_output=True, text=True) for _ in range(2)]
+    assert len(list((tmp_path / "cache" / "exported").glob("*.executable"))) == 1
+    for run in runs:  # compiled, then loaded as code
+        assert run.returncode == 0, run.stderr
+        assert run.stdout.strip() == "[0.25, 0.5] [2.0, 4.0]"
 
 
 def test_without_a_persistent_cache_nothing_is_saved(tmp_path, monkeypatch):

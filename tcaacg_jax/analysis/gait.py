@@ -31,7 +31,10 @@ class FixedPoint(eqx.Module):
     q: the refined state [theta_s', theta_n, theta_n'] (shape (3,)); residual: ``|G^P(q) - q|``
     (max norm; inf where a step of the orbit fails); converged: residual <= tol and every step walked; iterations: Newton steps;
     eigenvalues: of ``DG^P(q)`` (complex, (3,)); max_abs_eig: their largest modulus; status:
-    the first failing step's Status along the orbit (OK when it walks)."""
+    the first failing step's Status along the orbit (OK when it walks); orbit: ``(states,
+    infos)``, the P states q, G(q), ..., G^{P-1}(q) (shape (P, 3)) and their steps' ``StepInfo``
+    (fields of shape (P,)), from the evaluation at q (``fixed_point``; ``None`` from
+    ``batches.newton``, which returns the steps' infos beside)."""
 
     q: jax.Array
     residual: jax.Array
@@ -40,6 +43,7 @@ class FixedPoint(eqx.Module):
     eigenvalues: jax.Array
     max_abs_eig: jax.Array
     status: jax.Array
+    orbit: tuple | None = None
 
 
 def orbit_steps(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, length: int | None = None):
@@ -98,19 +102,22 @@ def fixed_point(
     forward-mode config (the default). Jitted (``period``, ``config``, ``tol``, ``max_iter``
     static): called eagerly, its ``while_loop`` would be compiled again at every call."""
 
-    def trial_at(q):
-        def f(q):
-            q_p, status = return_map(q, params, period, config)
-            return q_p - q, (q_p - q, status)
+    def orbit(q):
+        q_p, status, states, infos = orbit_steps(q, params, period, config)
+        return q_p - q, (q_p - q, status, (states, infos))
 
-        jac, (res, status) = jax.jacfwd(f, has_aux=True)(q)
-        return newton_trial(q, res, jac, status)
+    def trial_at(q):
+        jac, (res, status, steps) = jax.jacfwd(orbit, has_aux=True)(q)
+        return newton_trial(q, res, jac, status, steps)
 
     q0 = jnp.asarray(q0, jnp.float64)
+    # The orbit's states and infos ride along with the best trial, so that a caller needs no
+    # second program to measure the gait (``search.describe``).
+    blank = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(orbit, q0)[1][2])
     state = jax.lax.while_loop(
         lambda c: newton_running(c, tol, max_iter),
         lambda c: newton_pass(c, trial_at(newton_next_point(c)))[0],
-        newton_start(q0),
+        newton_start(q0, blank),
     )
     return newton_result(state, tol)
 
@@ -135,16 +142,18 @@ class NewtonState(NamedTuple):
     scale: jax.Array
 
 
-def newton_start(q0) -> NewtonState:
-    """The state before the first pass, which evaluates ``q0`` (shape (3,))."""
-    blank = _Trial(jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q0)
+def newton_start(q0, orbit=None) -> NewtonState:
+    """The state before the first pass, which evaluates ``q0`` (shape (3,)); ``orbit``: a blank
+    of the orbit the trials carry, if they do (``newton_trial``)."""
+    blank = _Trial(jnp.zeros(3), jnp.zeros((3, 3)), jnp.asarray(Status.OK, jnp.int32), jnp.asarray(jnp.inf), q0, orbit)
     return NewtonState(jnp.asarray(0), jnp.asarray(False), jnp.asarray(False), blank, jnp.zeros(3), jnp.asarray(1.0))
 
 
-def newton_trial(q, res, jac, status) -> "_Trial":
-    """The trial at ``q``: ``res = G^P(q) - q``, ``jac`` its Jacobian, ``status`` the orbit's."""
+def newton_trial(q, res, jac, status, orbit=None) -> "_Trial":
+    """The trial at ``q``: ``res = G^P(q) - q``, ``jac`` its Jacobian, ``status`` the orbit's,
+    ``orbit`` (optional) its states and infos, kept with the best trial."""
     norm = jnp.where(status == Status.OK, jnp.max(jnp.abs(res)), jnp.inf)
-    return _Trial(res, jac, status, norm, q)
+    return _Trial(res, jac, status, norm, q, orbit)
 
 
 def newton_next_point(c: NewtonState):
@@ -181,18 +190,21 @@ def newton_result(c: NewtonState, tol) -> FixedPoint:
         eigenvalues=eigenvalues,
         max_abs_eig=jnp.max(jnp.abs(eigenvalues)),
         status=c.best.status,
+        orbit=c.best.orbit,
     )
 
 
 class _Trial(NamedTuple):
     """One evaluation of Newton's function at ``q``: ``G^P(q) - q``, its Jacobian, the orbit's
-    status and the residual's max norm (inf where a step fails)."""
+    status, the residual's max norm (inf where a step fails) and, where the caller keeps it, the
+    orbit's ``(states, infos)``."""
 
     res: jax.Array
     jac: jax.Array
     status: jax.Array
     norm: jax.Array
     q: jax.Array
+    orbit: tuple | None = None
 
 
 def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = None):

@@ -91,10 +91,9 @@ def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, sear
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
     # On the host: indexing and means of device arrays would each compile a program of their own.
-    qs, infos = jax.tree_util.tree_map(np.asarray, simulate(fp.q, params, period, config))
-    if period > 1 and np.max(np.abs(qs[period // 2] - qs[0])) <= 1e-7:
+    orbit, infos = jax.tree_util.tree_map(np.asarray, fp.orbit)
+    if period > 1 and np.max(np.abs(orbit[period // 2] - orbit[0])) <= 1e-7:
         return describe(fp.q, params, period // 2, config, search)
-    orbit = qs[:period]
     first = int(np.argmin(orbit[:, 0]))
     classes = [PUSHOFF_CLASS_NAMES[int(c)] for c in infos.pushoff_class]
     classes = classes[first:] + classes[:first]

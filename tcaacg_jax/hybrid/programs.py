@@ -14,6 +14,7 @@ memory is no such bound: it hardly falls when programs are dropped (the allocato
 import functools
 import hashlib
 import os
+import re
 from pathlib import Path
 
 from .files import remove_older, remove_stale_temporaries, write_atomically
@@ -96,9 +97,11 @@ def prefer_elemental_emitters() -> bool:
 # every process still traces and lowers each program first: 8 s for one Newton solve of the map,
 # 17-60 s for an attractor, most of a short command's time. ``saved`` keeps the lowered program
 # itself (``jax.export``, StableHLO) beside that cache, so a later process loads it in
-# milliseconds and the compilation cache gives its code.
+# milliseconds, and its compiled code for this machine (``jax.experimental.serialize_executable``),
+# so that the process need not lower the loaded program into a call and look that up in the
+# compilation cache either: 0.5 s of a warm ``tcaacg walk``'s 0.9 s for its Newton program.
 
-_SAVED: dict = {}  # key -> (jitted call of the exported program, output description); None: not exportable
+_SAVED: dict = {}  # key -> (compiled or jitted call of the saved program, output description); None: not exportable
 _STATIC_TYPES = (bool, int, float, str, type(None))
 
 
@@ -197,7 +200,7 @@ def _key(fn, leaves, static) -> str | None:
 
 def _export(fn, dynamic_tree, static, leaves, path: Path):
     """Export ``fn`` for inputs like ``leaves`` and save it to ``path`` (atomically);
-    returns (call, description)."""
+    returns what ``_load`` does."""
     import pickle
 
     import equinox as eqx
@@ -213,20 +216,113 @@ def _export(fn, dynamic_tree, static, leaves, path: Path):
 
     avals = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
     exported = jax.export.export(jax.jit(flat))(*avals)
-    blob = pickle.dumps((exported.serialize(), described["out"]))
+    # Source locations left out: a program that only moved in its files is the same code.
+    text = "\n".join(line for line in exported.mlir_module().splitlines() if not line.startswith("#loc"))
+    content = hashlib.sha256(re.sub(r" loc\(#loc\d*\)", "", text).encode()).hexdigest()[:32]
+    blob = pickle.dumps((exported.serialize(), described["out"], content))
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(path, lambda name: Path(name).write_bytes(blob))
-    return jax.jit(exported.call), described["out"]
+    return exported, described["out"], content
 
 
 def _load(path: Path):
+    """``(exported program, output description, hash of its code)`` from a ``.program`` file."""
     import pickle
 
     import jax
 
-    blob, description = pickle.loads(path.read_bytes())
+    blob, description, content = pickle.loads(path.read_bytes())
     os.utime(path)  # its modification time says when it was last used (``_tidy``)
-    return jax.jit(jax.export.deserialize(bytearray(blob)).call), description
+    return jax.export.deserialize(bytearray(blob)), description, content
+
+
+@functools.cache
+def _machine() -> str:
+    """A hash of what compiled code depends on beyond its program: jaxlib, the device, XLA's
+    flags and the host's CPU (its model and instruction-set flags, where /proc says)."""
+    import platform
+
+    import jax
+    import jaxlib
+
+    device = jax.devices()[0]
+    try:
+        with open("/proc/cpuinfo") as info:
+            cpu = [line for line in info if line.startswith(("model name", "flags"))][:2]
+    except OSError:
+        cpu = [platform.processor()]
+    flags = os.environ.get("XLA_FLAGS", "")
+    text = repr((jaxlib.__version__, device.platform, device.device_kind, device.client.platform_version, flags, cpu))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _compile_afresh(call, leaves):
+    """``call`` compiled by XLA for inputs like ``leaves``, not loaded from JAX's compilation
+    cache: an executable that cache loaded cannot be serialised again (jaxlib 0.10: its copy
+    fails with "Function ... not found"). Compiler options give this compile a cache key of its
+    own, and the cache is not written: the executable file keeps the code. On a CPU, the code
+    in one piece instead of XLA's parallel pieces loads in 0.7x the time (0.87-0.98 s against
+    1.18-1.35 s for the Newton solve of ``tcaacg walk``) and compiled in 11.7 s against 13.7 s."""
+    import jax
+
+    lowered = call.lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves])
+    options = {"xla_enable_dumping": False}  # XLA's default (dumps need xla_dump_to anyway)
+    if jax.default_backend() == "cpu":
+        options["xla_cpu_parallel_codegen_split_count"] = 1
+    name = "jax_persistent_cache_min_compile_time_secs"
+    previous = getattr(jax.config, name)
+    jax.config.update(name, float("inf"))
+    try:
+        return lowered.compile(options)
+    finally:
+        jax.config.update(name, previous)
+
+
+def _compiled(stem: Path, fn, dynamic_tree, static, leaves):
+    """``(call, output description)`` of ``fn``'s program for inputs like ``leaves``, or None
+    where ``fn`` cannot be exported. The program comes from ``STEM.program`` (exported and saved
+    when that is absent, damaged or from another version), its code for this machine from
+    ``NAME-CODE-MACHINE.executable`` (compiled and saved when absent): a new process then
+    neither traces, lowers nor compiles it, and a program that only changed its key (any edit
+    of the package does) keeps its code."""
+    import pickle
+    import zlib
+
+    import jax
+    from jax.experimental import serialize_executable
+
+    program = stem.with_name(stem.name + ".program")
+    try:
+        exported, description, content = _load(program)
+    except Exception:  # absent, damaged or from another version: export it (again)
+        try:
+            exported, description, content = _export(fn, dynamic_tree, static, leaves, program)
+        except Exception:
+            return None
+    executable = stem.with_name(f"{stem.name.rsplit('-', 1)[0]}-{content}-{_machine()}.executable")
+    try:
+        # What lowering the exported program would do first: set up the LAPACK kernels its
+        # custom calls (jnp.linalg) run on a CPU; code loaded without it calls them unset.
+        # (A private function: where it is gone, the code is not loaded.)
+        from jax._src.lax.linalg import initialize_lapack
+
+        initialize_lapack()
+        payload, in_tree, out_tree = pickle.loads(zlib.decompress(executable.read_bytes()))
+        os.utime(executable)
+        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree), description
+    except Exception:  # absent, damaged, or for another jaxlib
+        pass
+    call = jax.jit(exported.call)
+    try:
+        compiled = _compile_afresh(call, leaves)
+        blob = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1)
+    except Exception:  # code that cannot be serialised: the jitted call compiles it as it goes
+        return call, description
+    try:
+        write_atomically(executable, lambda name: Path(name).write_bytes(blob))
+    except OSError:
+        pass
+    return compiled, description
 
 
 _TIDIED: set = set()  # the folders ``_tidy`` has seen in this process
@@ -240,7 +336,8 @@ def _tidy(folder: Path) -> None:
         return
     _TIDIED.add(folder)
     remove_stale_temporaries(folder)
-    remove_older(folder, "*.program", UNUSED_AFTER)
+    for pattern in ("*.program", "*.executable"):
+        remove_older(folder, pattern, UNUSED_AFTER)
 
 
 def _avals(leaves) -> tuple:
@@ -248,16 +345,17 @@ def _avals(leaves) -> tuple:
 
 
 def saved(fn):
-    """``fn`` (a jitted function) whose lowered program is kept on disk, per distinct static
-    inputs and input shapes, next to JAX's persistent compilation cache (``jax.export``).
+    """``fn`` (a jitted function) whose lowered program (``jax.export``) and compiled code for this
+    machine are kept on disk, per distinct static inputs and input shapes, next to JAX's
+    persistent compilation cache (``_compiled``).
 
     Only where that cache is configured (the command line and the test suite configure it) and
     only for concrete calls: called inside ``jit``, ``vmap`` or a derivative, ``fn`` runs as
     itself. A program that cannot be exported (one with host callbacks, as Equinox's runtime
     checks are unless ``EQX_ON_ERROR=nan``) or saved also runs as itself. The key covers the
     function, every static input, the input shapes and dtypes, the versions of JAX and of this
-    package's source (a hash of its files), the backend and the precision. Programs not loaded
-    for ``UNUSED_AFTER`` (30 days) are deleted, with the temporaries of killed writers, when a
+    package's source (a hash of its files), the backend and the precision; the compiled code's
+    name adds ``_machine()``. Files not loaded for ``UNUSED_AFTER`` (30 days) are deleted, with the temporaries of killed writers, when a
     process first uses the folder."""
     import inspect
 
@@ -289,14 +387,9 @@ def saved(fn):
         if key is None:
             return fn(*args, **kwargs)
         if key not in _SAVED:
-            path = folder / f"{fn.__qualname__.replace('.', '_')}-{key}.program"
-            try:
-                _SAVED[key] = _load(path)
-            except Exception:  # absent, damaged or from another jaxlib: export it (again)
-                try:
-                    _SAVED[key] = _export(fn, dynamic_tree, static, leaves, path)
-                except Exception:
-                    _SAVED[key] = None
+            _SAVED[key] = _compiled(
+                folder / f"{fn.__qualname__.replace('.', '_')}-{key}", fn, dynamic_tree, static, leaves
+            )
         if _SAVED[key] is None:
             return fn(*args, **kwargs)
         call, description = _SAVED[key]  # numpy leaves as they are: converting each costs ~45 us
