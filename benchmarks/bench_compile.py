@@ -1,7 +1,9 @@
-"""Compile time and run time of the map's programs under XLA:CPU's code generators: the elemental
-emitters the package asks for (``hybrid/programs.py``) against XLA's default fusion emitters and
-against LLVM at optimisation level 0, as per-program compiler options, each variant in a fresh
-process pinned to one core, without the persistent compilation cache.
+"""Compile time, load time and run time of the map's programs under XLA:CPU's code generators: the
+elemental emitters the package asks for (``hybrid/programs.py``) against XLA's default fusion
+emitters, against LLVM at optimisation level 0, and the code in one piece (no parallel codegen
+split), as per-program compiler options, each variant in a fresh process pinned to one core, without the persistent compilation
+cache. Load time is what a later process pays to deserialise the compiled code
+(``jax.experimental.serialize_executable``, as the saved programs' code is loaded), best of 3.
 
     python benchmarks/bench_compile.py [--core 0] [--repeats 1]
 
@@ -26,6 +28,7 @@ VARIANTS = {  # name: compiler options, over the XLA_FLAGS the package's import 
     "XLA's default (fusion emitters)": {"xla_cpu_use_fusion_emitters": True},
     "package (elemental emitters)": {},
     "elemental, LLVM optimisation level 0": {"xla_backend_optimization_level": 0},
+    "elemental, in one piece": {"xla_cpu_parallel_codegen_split_count": 1},
 }
 PROGRAMS = {"step+jacobian": 16, "step": 128}
 
@@ -69,7 +72,15 @@ def child(program: str, variant: str, core: int) -> dict:
         jax.block_until_ready(compiled(qs, ps))
         runs.append(time.perf_counter() - t)
     total = float(sum(np.sum(np.asarray(x)) for x in jax.tree_util.tree_leaves(out)))
-    return dict(lower=lowered_at - start, compile=compiled_at - lowered_at, run=min(runs), total=total)
+    from jax.experimental import serialize_executable
+
+    payload = serialize_executable.serialize(compiled)
+    loads = []
+    for _ in range(3):
+        t = time.perf_counter()
+        serialize_executable.deserialize_and_load(*payload)
+        loads.append(time.perf_counter() - t)
+    return dict(lower=lowered_at - start, compile=compiled_at - lowered_at, load=min(loads), run=min(runs), total=total)
 
 
 def main():
@@ -83,9 +94,10 @@ def main():
         return
     print(f"one core (CPU {args.core}), a fresh process per variant, no persistent compilation cache")
     print(
-        "| program | variant | trace + lower | XLA compile | compile vs default | run (batch) | run vs default | sum of outputs |"
+        "| program | variant | trace + lower | XLA compile | compile vs default | load | load vs default "
+        "| run (batch) | run vs default | sum of outputs |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for program, n in PROGRAMS.items():
         base = None
         for variant in VARIANTS:
@@ -94,13 +106,14 @@ def main():
                 cmd = [sys.executable, __file__, "--core", str(args.core), "--child", program, variant]
                 done = subprocess.run(cmd, capture_output=True, text=True, check=True)
                 rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
-            r = {key: min(row[key] for row in rows) for key in ("lower", "compile", "run")} | {
+            r = {key: min(row[key] for row in rows) for key in ("lower", "compile", "load", "run")} | {
                 "total": rows[0]["total"]
             }
             base = base or r
             print(
                 f"| {program}, {n} walkers | {variant} | {r['lower']:.1f} s | {r['compile']:.1f} s | "
-                f"{r['compile'] / base['compile']:.2f}x | {1e3 * r['run']:.1f} ms | {r['run'] / base['run']:.2f}x | "
+                f"{r['compile'] / base['compile']:.2f}x | {r['load']:.2f} s | {r['load'] / base['load']:.2f}x | "
+                f"{1e3 * r['run']:.1f} ms | {r['run'] / base['run']:.2f}x | "
                 f"{r['total']:.12e} |",
                 flush=True,
             )

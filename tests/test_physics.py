@@ -32,6 +32,20 @@ def test_energy_put_in_equals_impact_loss_at_a_period_1_gait(p2, p2_gait):
     assert abs(float(info.impact_loss) - energy_in) / energy_in <= 1e-8
 
 
+def test_the_fixed_point_carries_the_step_it_was_evaluated_with(p2, p2_gait):
+    """``FixedPoint.orbit``: the states and StepInfos of Newton's evaluation at q, what
+    ``find_gait`` measures the gait by (no second program)."""
+    states, infos = p2_gait.orbit
+    q_next, info = tc.poincare_map(p2_gait.q, p2)
+    assert states.shape == (1, 3) and np.array_equal(states[0], p2_gait.q)
+    assert int(infos.status[0]) == tc.Status.OK and int(infos.pushoff_class[0]) == int(info.pushoff_class)
+    # Two compiled programs (the map, and its forward-mode derivative's primal): the solver's
+    # accept/reject decisions may round differently, so they agree to its tolerance (1e-10 seen).
+    for name in ("speed", "mcot", "step_length", "step_time", "impact_loss"):
+        np.testing.assert_allclose(getattr(infos, name)[0], getattr(info, name), rtol=1e-8, err_msg=name)
+    np.testing.assert_allclose(q_next, p2_gait.q, atol=1e-9)
+
+
 def test_step_energy_balance_holds_away_from_the_gait(p2, p2_gait):
     # hip energy at the next liftoff - at this one = energy in - impact loss - stop loss
     q = p2_gait.q + jnp.array([0.002, 0.0, 0.05])

@@ -99,7 +99,8 @@ def prefer_elemental_emitters() -> bool:
 # itself (``jax.export``, StableHLO) beside that cache, so a later process loads it in
 # milliseconds, and its compiled code for this machine (``jax.experimental.serialize_executable``),
 # so that the process need not lower the loaded program into a call and look that up in the
-# compilation cache either: 0.5 s of a warm ``tcaacg walk``'s 0.9 s for its Newton program.
+# compilation cache either: for the Newton solve of ``tcaacg walk``, 0.48 s to lower and 1.59 s
+# to read from that cache, against 0.87-0.98 s to load its code (one core, one run each).
 
 _SAVED: dict = {}  # key -> (compiled or jitted call of the saved program, output description); None: not exportable
 _STATIC_TYPES = (bool, int, float, str, type(None))
@@ -236,10 +237,15 @@ def _load(path: Path):
     return jax.export.deserialize(bytearray(blob)), description, content
 
 
+# A debug option at its default value (dumps need xla_dump_to anyway): see ``_compile_afresh``.
+_COMPILE_OPTIONS = {"xla_enable_dumping": False}
+
+
 @functools.cache
 def _machine() -> str:
     """A hash of what compiled code depends on beyond its program: jaxlib, the device, XLA's
-    flags and the host's CPU (its model and instruction-set flags, where /proc says)."""
+    flags, ``_COMPILE_OPTIONS`` and the host's CPU (its model and instruction-set flags, where
+    /proc says)."""
     import platform
 
     import jax
@@ -252,28 +258,29 @@ def _machine() -> str:
     except OSError:
         cpu = [platform.processor()]
     flags = os.environ.get("XLA_FLAGS", "")
-    text = repr((jaxlib.__version__, device.platform, device.device_kind, device.client.platform_version, flags, cpu))
+    platform_version = device.client.platform_version
+    text = repr(
+        (jaxlib.__version__, device.platform, device.device_kind, platform_version, flags, _COMPILE_OPTIONS, cpu)
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _compile_afresh(call, leaves):
     """``call`` compiled by XLA for inputs like ``leaves``, not loaded from JAX's compilation
     cache: an executable that cache loaded cannot be serialised again (jaxlib 0.10: its copy
-    fails with "Function ... not found"). Compiler options give this compile a cache key of its
-    own, and the cache is not written: the executable file keeps the code. On a CPU, the code
-    in one piece instead of XLA's parallel pieces loads in 0.7x the time (0.87-0.98 s against
-    1.18-1.35 s for the Newton solve of ``tcaacg walk``) and compiled in 11.7 s against 13.7 s."""
+    fails with "Function ... not found"). ``_COMPILE_OPTIONS`` give this compile a cache key of
+    its own, and the cache is not written: the executable file keeps the code. (The code in one
+    piece, without XLA's parallel codegen split, loaded in 0.7x the time, but the step with its
+    Jacobian ran 1.2x slower in ``benchmarks/bench_compile.py`` and the paper-grid atlas took
+    177-181 s against 173-174 s, two runs each.)"""
     import jax
 
     lowered = call.lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves])
-    options = {"xla_enable_dumping": False}  # XLA's default (dumps need xla_dump_to anyway)
-    if jax.default_backend() == "cpu":
-        options["xla_cpu_parallel_codegen_split_count"] = 1
     name = "jax_persistent_cache_min_compile_time_secs"
     previous = getattr(jax.config, name)
     jax.config.update(name, float("inf"))
     try:
-        return lowered.compile(options)
+        return lowered.compile(dict(_COMPILE_OPTIONS))
     finally:
         jax.config.update(name, previous)
 
