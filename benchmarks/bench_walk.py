@@ -7,8 +7,8 @@ with the saved programs (``hybrid.programs.saved``, the default) and without the
 Commands: p2 started at its own fixed point (``--q0``) and p2 from the default start (which
 settles at p2, so the coarse search of ``grid^3`` starts does not run). Each configuration gets a fresh cache folder: the first run is cold (trace,
 lower, compile), the next ones warm. What limits the warm figure with saved programs: importing
-JAX and the package (~2 s, measured with ``python -X importtime``) and loading each compiled
-program from the compilation cache (~0.2-0.7 s each: the walk, Newton, the orbit's steps).
+JAX and the package (~1.4 s, ``python -X importtime``) and XLA deserialising the compiled code of
+the two programs, the walk and Newton (1.6-1.9 s, ``cProfile``; README "Start-up of one command").
 """
 
 import argparse

@@ -81,9 +81,14 @@ def _plain(q, params, n, scale=2.0):
     return np.asarray(x)
 
 
-def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, monkeypatch):
+@pytest.fixture
+def saved_here(tmp_path, monkeypatch):
+    """Saved programs go to ``tmp_path``, and none is in memory yet."""
     monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
     monkeypatch.setattr(programs, "_SAVED", {})
+
+
+def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, saved_here):
     p = tc.Params(k=3.0)
     q = jnp.array([1.0, 2.0, 3.0])
     TRACES.clear()
@@ -118,9 +123,7 @@ def test_a_saved_program_is_loaded_by_a_new_process_without_tracing(tmp_path, mo
     np.testing.assert_allclose(batched, [_plain(q, p, 4).sum(), _plain(q + 1, p, 4).sum()], rtol=1e-15)
 
 
-def test_a_damaged_program_file_is_exported_again(tmp_path, monkeypatch):
-    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
-    monkeypatch.setattr(programs, "_SAVED", {})
+def test_a_damaged_program_file_is_exported_again(tmp_path, saved_here):
     p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
     _stepped(q, p, 3)
     (path,) = tmp_path.glob("*.program")
@@ -132,9 +135,7 @@ def test_a_damaged_program_file_is_exported_again(tmp_path, monkeypatch):
     assert TRACES and path.stat().st_size > 50
 
 
-def test_compiled_code_is_reused_by_a_new_key_and_compiled_again_when_damaged(tmp_path, monkeypatch):
-    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
-    monkeypatch.setattr(programs, "_SAVED", {})
+def test_compiled_code_is_reused_by_a_new_key_and_compiled_again_when_damaged(tmp_path, saved_here, monkeypatch):
     p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
     _stepped(q, p, 6)
     (code,) = tmp_path.glob("*.executable")
@@ -190,9 +191,7 @@ def test_without_a_persistent_cache_nothing_is_saved(tmp_path, monkeypatch):
     assert TRACES and programs._SAVED == {}
 
 
-def test_unused_programs_and_stale_temporaries_are_deleted_once_per_process(tmp_path, monkeypatch):
-    monkeypatch.setattr(programs, "_folder", lambda: tmp_path)
-    monkeypatch.setattr(programs, "_SAVED", {})
+def test_unused_programs_and_stale_temporaries_are_deleted_once_per_process(tmp_path, saved_here, monkeypatch):
     monkeypatch.setattr(programs, "_TIDIED", set())
     p, q = tc.Params(k=3.0), jnp.array([1.0, 2.0, 3.0])
     _stepped(q, p, 2)  # a program in use
