@@ -100,7 +100,7 @@ def prefer_elemental_emitters() -> bool:
 # milliseconds, and its compiled code for this machine (``jax.experimental.serialize_executable``),
 # so that the process need not lower the loaded program into a call and look that up in the
 # compilation cache either: for the Newton solve of ``tcaacg walk``, 0.48 s to lower and 1.59 s
-# to read from that cache, against 0.87-0.98 s to load its code (one core, one run each).
+# to read from that cache, against 1.18-1.35 s to load its code (one core).
 
 _SAVED: dict = {}  # key -> (compiled or jitted call of the saved program, output description); None: not exportable
 _STATIC_TYPES = (bool, int, float, str, type(None))
@@ -285,10 +285,10 @@ def _compile_afresh(call, leaves):
         jax.config.update(name, previous)
 
 
-def _compiled(stem: Path, fn, dynamic_tree, static, leaves):
+def _compiled(folder: Path, name: str, key: str, fn, dynamic_tree, static, leaves):
     """``(call, output description)`` of ``fn``'s program for inputs like ``leaves``, or None
-    where ``fn`` cannot be exported. The program comes from ``STEM.program`` (exported and saved
-    when that is absent, damaged or from another version), its code for this machine from
+    where ``fn`` cannot be exported. The program comes from ``NAME-KEY.program`` (exported and
+    saved when that is absent, damaged or from another version), its code for this machine from
     ``NAME-CODE-MACHINE.executable`` (compiled and saved when absent): a new process then
     neither traces, lowers nor compiles it, and a program that only changed its key (any edit
     of the package does) keeps its code."""
@@ -298,7 +298,7 @@ def _compiled(stem: Path, fn, dynamic_tree, static, leaves):
     import jax
     from jax.experimental import serialize_executable
 
-    program = stem.with_name(stem.name + ".program")
+    program = folder / f"{name}-{key}.program"
     try:
         exported, description, content = _load(program)
     except Exception:  # absent, damaged or from another version: export it (again)
@@ -306,20 +306,21 @@ def _compiled(stem: Path, fn, dynamic_tree, static, leaves):
             exported, description, content = _export(fn, dynamic_tree, static, leaves, program)
         except Exception:
             return None
-    executable = stem.with_name(f"{stem.name.rsplit('-', 1)[0]}-{content}-{_machine()}.executable")
+    call = jax.jit(exported.call)
     try:
         # What lowering the exported program would do first: set up the LAPACK kernels its
         # custom calls (jnp.linalg) run on a CPU; code loaded without it calls them unset.
-        # (A private function: where it is gone, the code is not loaded.)
         from jax._src.lax.linalg import initialize_lapack
-
-        initialize_lapack()
+    except ImportError:  # a private function: where it is gone, JAX's compilation cache serves
+        return call, description
+    initialize_lapack()
+    executable = folder / f"{name}-{content}-{_machine()}.executable"
+    try:
         payload, in_tree, out_tree = pickle.loads(zlib.decompress(executable.read_bytes()))
         os.utime(executable)
         return serialize_executable.deserialize_and_load(payload, in_tree, out_tree), description
     except Exception:  # absent, damaged, or for another jaxlib
         pass
-    call = jax.jit(exported.call)
     try:
         compiled = _compile_afresh(call, leaves)
         blob = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1)
@@ -362,8 +363,9 @@ def saved(fn):
     checks are unless ``EQX_ON_ERROR=nan``) or saved also runs as itself. The key covers the
     function, every static input, the input shapes and dtypes, the versions of JAX and of this
     package's source (a hash of its files), the backend and the precision; the compiled code's
-    name adds ``_machine()``. Files not loaded for ``UNUSED_AFTER`` (30 days) are deleted, with the temporaries of killed writers, when a
-    process first uses the folder."""
+    name is its program's code and ``_machine()``. Files not loaded for ``UNUSED_AFTER`` (30
+    days) are deleted, with the temporaries of killed writers, when a process first uses the
+    folder."""
     import inspect
 
     signature = inspect.signature(fn)
@@ -394,9 +396,7 @@ def saved(fn):
         if key is None:
             return fn(*args, **kwargs)
         if key not in _SAVED:
-            _SAVED[key] = _compiled(
-                folder / f"{fn.__qualname__.replace('.', '_')}-{key}", fn, dynamic_tree, static, leaves
-            )
+            _SAVED[key] = _compiled(folder, fn.__qualname__.replace(".", "_"), key, fn, dynamic_tree, static, leaves)
         if _SAVED[key] is None:
             return fn(*args, **kwargs)
         call, description = _SAVED[key]  # numpy leaves as they are: converting each costs ~45 us
