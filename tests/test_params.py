@@ -1,4 +1,5 @@
-"""Parameters: batchable pytree, and clear errors for values outside their valid ranges."""
+"""Parameters: batchable pytree, clear errors for values outside their valid ranges, and the
+same derived quantities on the host as in traced code."""
 
 import jax
 import jax.numpy as jnp
@@ -6,6 +7,8 @@ import numpy as np
 import pytest
 
 import tcaacg_jax as tc
+from tcaacg_jax.model.guards import time_scale
+from tcaacg_jax.model.liftoff import min_swing_angle
 
 
 @pytest.mark.parametrize(
@@ -61,3 +64,16 @@ def test_params_are_float64_pytrees_that_vmap():
 def test_mismatched_shapes_raise():
     with pytest.raises(ValueError, match="do not broadcast"):
         tc.Params(k=np.ones(3), r0=np.full(2, 0.1))
+
+
+@pytest.mark.parametrize("mode", ["spring", "impulsive", "passive"])
+def test_derived_quantities_on_the_host_equal_the_traced_ones(mode):
+    """``Params.on_host`` gives numpy leaves, on which the formulas evaluate with numpy
+    (``namespace``); jitted, the same formulas give the same numbers."""
+    p = tc.Params(k=np.array([50.0, 100.0]), r0=0.11, l=np.array([1.0, 0.9]), energy=0.02, mode=mode)
+    host = p.on_host()
+    assert all(isinstance(x, np.ndarray) for x in jax.tree_util.tree_leaves(host))
+    for quantity in (min_swing_angle, time_scale, lambda p: p.energy_per_step, lambda p: p.r0_eff):
+        on_host = quantity(host)
+        assert isinstance(on_host, np.ndarray)
+        np.testing.assert_allclose(on_host, jax.jit(quantity)(p), rtol=1e-15, atol=0)

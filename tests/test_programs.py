@@ -215,3 +215,36 @@ def test_unused_programs_and_stale_temporaries_are_deleted_once_per_process(tmp_
     os.utime(old, (month, month))
     _stepped(q, p, 3)  # the same process: not tidied again
     assert old.exists()
+
+
+def test_a_new_process_imports_no_solver_and_checks_its_inputs_without_compiling():
+    """What every command pays before its saved programs run: importing the package loads no
+    diffrax, optimistix, lineax or optax (imported where a solve is traced or the optimiser
+    runs), and building parameters and the host-side checks and starts of ``walk`` evaluate on
+    the host (``model.params.namespace``), where each ``jax.numpy`` operation would compile a
+    program of its own. The one eager operation at the end shows that compiles are seen."""
+    code = textwrap.dedent(
+        """
+        import logging, sys
+        import jax, numpy as np
+        import tcaacg_jax as tc
+        from tcaacg_jax.analysis.search import coarse_starts, default_start
+
+        compiled = []
+        handler = logging.Handler()
+        handler.emit = lambda r: compiled.append(r.getMessage()) if r.getMessage().startswith("Compiling") else None
+        logging.getLogger("jax").addHandler(handler)
+        with jax.log_compiles():
+            for mode in ("spring", "passive"):
+                p = tc.Params(k=100.0, r0=0.11, trig=-0.25, mode=mode)
+                tc.check_state(default_start(p), p)
+                coarse_starts(p)
+                float(p.on_host().energy_per_step)
+            checks = len(compiled)
+            jax.numpy.sin(np.ones(2))
+        print(sorted(m for m in ("diffrax", "optimistix", "lineax", "optax") if m in sys.modules), checks, len(compiled))
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["[]", "0", "1"]

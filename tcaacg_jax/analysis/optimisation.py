@@ -71,12 +71,12 @@ Outcome per problem: ``OptStatus``; the optimum is the last accepted point.
 import dataclasses
 import enum
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.programs import saved
@@ -84,6 +84,9 @@ from ..hybrid.solver import SolverConfig
 from ..model.params import PARAMETER_FIELDS, Params
 from ..model.status import Status
 from .sensitivity import SMOOTHNESS_NAMES, GaitMetrics, gait_metrics
+
+if TYPE_CHECKING:  # optax is imported where the optimiser runs: other commands need not load it
+    import optax
 
 OBJECTIVES = ("speed", "mcot")
 
@@ -373,6 +376,8 @@ def optimise(
         ValueError: an unknown objective or field, a field without bounds, bounds outside
             the field's valid range or a start outside its bounds.
     """
+    import optax
+
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     _check_vary(vary)
@@ -470,7 +475,7 @@ class _Problem:
     lo: np.ndarray  # (B, n) lower bounds of theta
     span: np.ndarray  # (B, n) hi - lo
     settings: OptimiseSettings
-    rprop: optax.GradientTransformation
+    rprop: "optax.GradientTransformation"
     run: object  # (theta, q_guess) -> Evaluation
 
     def constraints(self, ev):
@@ -488,7 +493,7 @@ class _Run:
     status: np.ndarray  # (B,) OptStatus, or _RUNNING
     evaluations: np.ndarray  # (B,) evaluations spent
     steps: np.ndarray  # (B,) accepted steps
-    state: optax.ScaleByRpropState  # Rprop's step sizes and last steps, (B, n)
+    state: "optax.ScaleByRpropState"  # Rprop's step sizes and last steps, (B, n)
     mu: np.ndarray  # (B, 2) the multipliers
     rho: np.ndarray  # (B,) the penalty weight
     violation: np.ndarray  # (B,) the largest violation at the last multiplier update
@@ -502,6 +507,8 @@ def _end_inner_solves(pb: _Problem, r: _Run) -> np.ndarray:
     point, for infeasibility or a spent budget (module docstring, "Stopping"), else update the
     multipliers and restart Rprop; repeated until every running problem has a step to take, since
     an update needs no evaluation. Updates ``r``; returns the projected gradient of L_rho (B, n)."""
+    import optax
+
     s = pb.settings
     g, df, dg = pb.constraints(r.ev)
     running = r.status == _RUNNING

@@ -9,7 +9,6 @@ little.
 from dataclasses import dataclass, field
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.blocks import blocks
@@ -28,13 +27,15 @@ NEWTON_BLOCK = 32  # starts per compiled Newton block of find_gait's last resort
 def default_start(params) -> np.ndarray:
     """A liftoff state typical of real gaits (docs/model.md, "Finding gaits"): theta_s' ~ 0.4 sqrt(g/l), the
     stance leg starting at -0.3 rad, the swing leg leaving at theta_s' / 2 backwards."""
+    params = params.on_host()
     w = 0.4 / float(time_scale(params))
-    theta_n = float(np.arccos(np.cos(0.3) * float(params.l) / float(params.l + params.r0_eff)))
+    theta_n = float(np.arccos(np.cos(0.3) * params.l / (params.l + params.r0_eff)))
     return np.array([w, theta_n, 0.6 * w])
 
 
 def coarse_starts(params, n: int = 7) -> np.ndarray:
     """An ``n^3`` grid of liftoff states over the ranges where gaits lie (docs/model.md, "Finding gaits")."""
+    params = params.on_host()
     w = 1.0 / float(time_scale(params))
     lo = float(min_swing_angle(params))
     grid = np.meshgrid(
@@ -87,7 +88,7 @@ def describe(q, params, period: int, config: SolverConfig = DEFAULT_CONFIG, sear
     """Refine the period-P orbit through ``q`` by Newton and measure it. An orbit that is one of
     a shorter period (a slowly settling walk near a period doubling can pass the period-2 test
     first) is refined and reported with its own period."""
-    fp = fixed_point(jnp.asarray(q, jnp.float64), params, period, config)
+    fp = fixed_point(np.asarray(q, np.float64), params, period, config)
     if not bool(fp.converged):
         return Gait(status="no_gait", search=search + f"; Newton on G^{period} did not converge")
     # On the host: indexing and means of device arrays would each compile a program of their own.
@@ -129,10 +130,10 @@ def find_gait(
     none is searched: over a periodic step the heel strike's loss, positive for any step of
     nonzero length, must equal the work put in, so the only periodic motion is standing still
     (Newton can converge towards it: steps of 1 mm at 1 mm/s, |lambda| within 1e-5 of 1)."""
-    if float(params.energy_per_step) <= 0 and float(params.slope) <= 0:
+    if float(params.on_host().energy_per_step) <= 0 and float(params.slope) <= 0:
         return Gait(status="no_gait", search="nothing powers the walker (no energy put in, no downhill slope)")
     q0 = default_start(params) if q0 is None else np.asarray(q0, np.float64)
-    qs, infos = jax.tree_util.tree_map(np.asarray, simulate(jnp.asarray(q0), params, n_steps, config))
+    qs, infos = jax.tree_util.tree_map(np.asarray, simulate(q0, params, n_steps, config))
     if int(infos.status[-1]) == Status.OK and (period := settled_period(qs, tol)):
         return describe(qs[-1], params, period, config, search="settled from the start state")
 

@@ -22,7 +22,6 @@ attractors, the atlas) call ``step`` and differentiate it in forward mode themse
 import functools
 from typing import NamedTuple
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -131,7 +130,7 @@ def step(q, p: Params, config: SolverConfig):
         config.spring_dtmax(p),
     )
     t_lift, z_lift = sol.ts[-1], sol.ys[-1]
-    happened = sol.result == diffrax.RESULTS.event_occurred
+    happened = config.ended_at_event(sol)
     values = jnp.stack(
         [
             guards.liftoff_guard(z_lift, hit.d, p),
@@ -141,7 +140,7 @@ def step(q, p: Params, config: SolverConfig):
     )
     which = jnp.argmin(values)
     ds_status = jnp.select(
-        [~jnp.all(jnp.isfinite(z_lift)), sol.result == diffrax.RESULTS.successful, ~happened, which == 1, which == 2],
+        [~jnp.all(jnp.isfinite(z_lift)), config.ran_to_end(sol), ~happened, which == 1, which == 2],
         [Status.NONFINITE, Status.STALL, Status.SOLVER, Status.STALL, Status.FLIGHT],
         Status.OK,
     )
@@ -257,7 +256,7 @@ def check_state(q, p: Params) -> None:
         )
     if not np.all(np.isfinite(q)):
         raise ValueError(f"state q must be finite, got {q}")
-    lo = np.asarray(min_swing_angle(p))
+    lo = min_swing_angle(p.on_host())
     theta_n = q[..., 1]
     if np.any((theta_n < lo) | (theta_n >= np.pi / 2)):
         raise ValueError(

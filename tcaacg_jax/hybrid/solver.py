@@ -1,20 +1,26 @@
-"""Numerical settings of every phase solve, as one static (hashable) configuration."""
+"""Numerical settings of every phase solve, as one static (hashable) configuration.
 
-import diffrax
+diffrax (with optimistix and lineax under it) is imported when a solve is first traced, not
+with the package: a command whose programs are all saved (``programs.saved``) runs without it,
+and importing it costs every process about 0.4 s.
+"""
+
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import jax.numpy as jnp
 
-from . import rk
-from .rootfind import Illinois
+if TYPE_CHECKING:
+    import diffrax
 
 
 class SolverConfig(eqx.Module):
     """How phases are integrated and events located.
 
     Attributes:
-        solver: a diffrax adaptive solver (default ``rk.Dopri8``: diffrax's Dopri8 with its
-            stages unrolled, 3-5x cheaper per step and ~2.4x faster per map; at rtol 1e-11
-            Dopri8 takes ~6x fewer steps than Tsit5 or Dopri5 on this model).
+        solver: a diffrax adaptive solver, or None (the default) for ``rk.Dopri8``: diffrax's
+            Dopri8 with its stages unrolled, 3-5x cheaper per step and ~2.4x faster per map; at
+            rtol 1e-11 Dopri8 takes ~6x fewer steps than Tsit5 or Dopri5 on this model.
         rtol, atol: step-size controller tolerances (default 1e-11, 1e-12: at 1e-10 the
             double-support energy drifts ~1e-9 relative over a stride).
         event_tol: tolerance of the event-time root find (``rootfind.Illinois``) [s]; the
@@ -33,7 +39,7 @@ class SolverConfig(eqx.Module):
             ``jax.grad``, ``jax.jacrev``).
     """
 
-    solver: diffrax.AbstractAdaptiveSolver = eqx.field(static=True, default_factory=rk.Dopri8)
+    solver: "diffrax.AbstractAdaptiveSolver | None" = eqx.field(static=True, default=None)
     rtol: float = eqx.field(static=True, default=1e-11)
     atol: float = eqx.field(static=True, default=1e-12)
     event_tol: float = eqx.field(static=True, default=1e-12)
@@ -67,6 +73,11 @@ class SolverConfig(eqx.Module):
         step goes unseen; ``dtmax`` bounds the step where that matters (the spring's
         oscillation, see ``spring_dtmax``). Without a guard, ``ts`` are output times (dense
         re-integration of a phase whose end is known)."""
+        import diffrax
+
+        from . import rk
+        from .rootfind import Illinois
+
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
         event = (
             None
@@ -79,7 +90,7 @@ class SolverConfig(eqx.Module):
         )
         return diffrax.diffeqsolve(
             diffrax.ODETerm(field),
-            self.solver,
+            rk.Dopri8() if self.solver is None else self.solver,
             t0=t0,
             t1=t1,
             # diffrax's start rule sees the wrapped term inside diffeqsolve and starts at 0.01.
@@ -96,6 +107,20 @@ class SolverConfig(eqx.Module):
             adjoint=adjoint,
             throw=False,
         )
+
+    @staticmethod
+    def ended_at_event(sol):
+        """Whether the solve ``sol`` stopped at its guard's zero."""
+        import diffrax
+
+        return sol.result == diffrax.RESULTS.event_occurred
+
+    @staticmethod
+    def ran_to_end(sol):
+        """Whether the solve ``sol`` reached t1 without an event."""
+        import diffrax
+
+        return sol.result == diffrax.RESULTS.successful
 
     def spring_dtmax(self, p):
         """Longest solver step while the spring acts [s]."""

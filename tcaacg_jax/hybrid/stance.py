@@ -19,7 +19,6 @@ walker whose spring is enabled while F_p > F_i already holds starts pushing at o
 
 from typing import NamedTuple
 
-import diffrax
 import jax
 import jax.numpy as jnp
 from equinox.internal import unvmap_any
@@ -112,8 +111,8 @@ def _segment(p, config, t_max):
         dtmax = jnp.where(extending, config.spring_dtmax(p), t_max)
         sol = config.solve(single_support_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event, dtmax)
         t_end, y_end = sol.ts[-1], sol.ys[-1]
-        happened = running & (sol.result == diffrax.RESULTS.event_occurred)
-        timed_out = running & (sol.result == diffrax.RESULTS.successful)
+        happened = running & config.ended_at_event(sol)
+        timed_out = running & config.ran_to_end(sol)
         solver_failed = running & ~happened & ~timed_out
         finite = jnp.all(jnp.isfinite(y_end)) & jnp.isfinite(t_end)
         y_end = jnp.where(running & finite, y_end, s.y)

@@ -12,13 +12,14 @@ import jax.numpy as jnp
 
 from .double_support import front_leg_load, rear_leg
 from .geometry import swing_foot_height
+from .params import namespace
 from .single_support import stance_load
 from .spring import impeding_force, propulsive_force
 
 
 def time_scale(p):
     """``sqrt(l/g)`` [s], the pendulum time scale."""
-    return jnp.sqrt(p.l / p.g)
+    return namespace(p.l).sqrt(p.l / p.g)
 
 
 def fall_back_guard(y, p):

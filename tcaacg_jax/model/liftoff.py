@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from .double_support import rear_leg
 from .geometry import u_perp
+from .params import namespace
 
 
 def liftoff_state(z, d, p):
@@ -25,7 +26,7 @@ def liftoff_state(z, d, p):
 
 def min_swing_angle(p):
     """Smallest theta_n on the Poincare section, ``arccos(l / (l + r0))`` [rad]."""
-    return jnp.arccos(p.l / (p.l + p.r0_eff))
+    return namespace(p.l).arccos(p.l / (p.l + p.r0_eff))
 
 
 def stance_start(q, p):

@@ -37,6 +37,15 @@ def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+def namespace(*arrays):
+    """``numpy`` when every one of ``arrays`` is a numpy array or a Python number (values on
+    the host, as ``Params.on_host`` gives), else ``jax.numpy``. A formula written against it
+    serves traced code and host-side checks alike; on the host each ``jax.numpy`` operation
+    would compile a program of its own, about 25 ms a process for every distinct one."""
+    host = all(isinstance(x, (np.ndarray, np.generic, float, int)) for x in arrays)
+    return np if host else jnp
+
+
 class Params(eqx.Module):
     """Parameters of the TC-AACG walker (docs/model.md, "Conventions" and "Parameters").
 
@@ -97,7 +106,13 @@ class Params(eqx.Module):
         values = dict(m_b=m_b, l=l, g=g, b=b, k=k, r0=r0, trig=trig, slope=slope, energy=energy)
         if all(_is_concrete(v) for v in values.values()):
             _check(values, mode)
-        arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=jnp.float64) for v in values.values()))
+            # Broadcast on the host and put on the device as they are: jax.numpy would compile
+            # a program for the conversion and the broadcast (``namespace``).
+            arrays = [
+                jax.device_put(a) for a in np.broadcast_arrays(*(np.asarray(v, np.float64) for v in values.values()))
+            ]
+        else:
+            arrays = jnp.broadcast_arrays(*(jnp.asarray(v, dtype=jnp.float64) for v in values.values()))
         for name, value in zip(values, arrays):
             setattr(self, name, value)
         self.mode = mode
@@ -111,7 +126,7 @@ class Params(eqx.Module):
     @property
     def r0_eff(self) -> jax.Array:
         """Spring rest length that shapes the legs: r0 in spring mode, 0 for rigid legs."""
-        return self.r0 if self.mode == "spring" else jnp.zeros_like(self.r0)
+        return self.r0 if self.mode == "spring" else namespace(self.r0).zeros_like(self.r0)
 
     @property
     def energy_per_step(self) -> jax.Array:
@@ -121,7 +136,11 @@ class Params(eqx.Module):
             return 0.5 * self.k * self.r0**2
         if self.mode == "impulsive":
             return self.energy
-        return jnp.zeros_like(self.energy)
+        return namespace(self.energy).zeros_like(self.energy)
+
+    def on_host(self) -> "Params":
+        """The same parameters as numpy arrays, for host-side formulas (``namespace``)."""
+        return jax.tree_util.tree_map(np.asarray, self)
 
     def replace(self, **changes) -> "Params":
         """A copy with some fields changed (checked like a new ``Params``)."""
