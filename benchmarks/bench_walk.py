@@ -4,11 +4,12 @@ with the saved programs (``hybrid.programs.saved``, the default) and without the
 
     python benchmarks/bench_walk.py [--repeats 2]
 
-Commands: p2 started at its own fixed point (``--q0``) and p2 from the default start (which
-settles at p2, so the coarse search of ``grid^3`` starts does not run). Each configuration gets a fresh cache folder: the first run is cold (trace,
-lower, compile), the next ones warm. What limits the warm figure with saved programs: importing
-JAX and the package (~1.4 s, ``python -X importtime``) and XLA deserialising the compiled code of
-the two programs, the walk and Newton (1.6-1.9 s, ``cProfile``; README "Start-up of one command").
+Commands: p2 started at its own fixed point (``--q0``) and p2 from the default start (whose walk
+takes off in its second step, so the coarse search of ``grid^3`` starts runs). Each configuration
+gets a fresh cache folder: the first run is cold (trace, lower, compile), the next ones warm.
+What limits the warm figure with saved programs: importing JAX and the package (~1.0 s,
+``python -X importtime``) and XLA deserialising the compiled code of the programs, for the first
+command the walk and Newton (1.2-1.4 s, ``cProfile``; README "Start-up of one command").
 """
 
 import argparse
