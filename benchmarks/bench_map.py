@@ -26,6 +26,7 @@ _parser.add_argument("--scipy-points", type=int, default=200)
 _parser.add_argument("--core", type=int, default=0, help="the CPU core to pin the process to")
 ARGS = _parser.parse_args()
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from map_points import points  # noqa: E402
 from pinning import pin_to_one_core  # noqa: E402
 
 PINNED = pin_to_one_core(ARGS.core)
@@ -33,7 +34,6 @@ PINNED = pin_to_one_core(ARGS.core)
 import diffrax
 import equinox._errors
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -43,7 +43,6 @@ import tcaacg_jax as tc
 from tcaacg_jax.model.params import PARAMETER_FIELDS
 
 RTOL, ATOL = 1e-11, 1e-12  # the package default
-Q_GAIT = np.array([1.30770182, 0.55011335, 0.75107535])
 BASELINE = "diffrax.Dopri8"
 DEFAULT = tc.SolverConfig(rtol=RTOL, atol=ATOL)
 # name: (solver settings, compiler options); the baseline first: each row's speed-up over it is a
@@ -53,15 +52,6 @@ SOLVERS = {
     "rk.Dopri8, XLA's fusion emitters": (DEFAULT, {"xla_cpu_use_fusion_emitters": True}),
     "rk.Dopri8 (default), elemental emitters": (DEFAULT, {}),
 }
-
-
-def points(n, seed=0):
-    rng = np.random.default_rng(seed)
-    p = tc.Params(
-        k=100 + rng.uniform(-10, 10, n), r0=0.11 + rng.uniform(-0.02, 0.02, n), trig=-0.25 + rng.uniform(-0.15, 0.15, n)
-    )
-    q = Q_GAIT + rng.normal(0, [0.03, 0.005, 0.1], (n, 3))
-    return jnp.asarray(q), p
 
 
 def timed(f):
