@@ -11,8 +11,8 @@ walking and failing steps), one core, XLA on one thread, no persistent compilati
   support. Their sum is the solver iterations the chunk pays for, against the steps per member;
 - the cost of one solver iteration of the chunk and the fixed cost of a solve, from
   single-support solves over two spans with the stance guards as their event, shifted so that it
-  never fires (each step evaluates it, as in a real segment): (t2 - t1) / (steps2 - steps1) and
-  what is left of the shorter one;
+  never fires (each step evaluates it, as in a real segment), and the mode an input (as in a
+  real segment): (t2 - t1) / (steps2 - steps1) and what is left of the shorter one;
 - the iterations of the events' root finds (``rootfind.Illinois``), counted in one more run with
   a host callback: each root find of a vmapped solve also runs until its slowest member is done.
 
@@ -88,11 +88,13 @@ def segment_steps(q, p):
 
 
 def unfired_solve(span):
-    """Single support from each start over ``span`` [s], its event the stance guards plus 10."""
+    """Single support from each start over ``span`` [s], its event the stance guards plus 10.
+    The mode (``extending``, ``swing``) is an input, as in a real segment, where it differs
+    between members: as a constant, XLA would drop the field's and guards' other branches."""
 
-    def one(q, p):
+    def one(q, p, extending, swing):
         y0, _ = stance_start(q, p)
-        args = (p, jnp.asarray(False), jnp.asarray(guards.UNARMED, jnp.int32))
+        args = (p, extending, swing)
         never = lambda t, y, args: _first_event(t, y, args) + 10.0  # noqa: E731
         return CONFIG.solve(single_support_field, 0.0, span, y0, args, never).stats["num_steps"]
 
@@ -141,7 +143,8 @@ def main():
     spans, costs = (0.1, 0.4), []
     for span in spans:
         program = unfired_solve(span)
-        costs.append((best(program, q, p), float(np.max(program(q, p)))))
+        modes = (np.zeros(n, bool), np.full(n, guards.UNARMED, np.int32))
+        costs.append((best(program, q, p, *modes), float(np.max(program(q, p, *modes)))))
     (t1, k1), (t2, k2) = costs
     per_iteration = (t2 - t1) / (k2 - k1)
     fixed = t1 - k1 * per_iteration
