@@ -37,13 +37,12 @@ from pinning import pin_to_one_core  # noqa: E402
 PINNED = pin_to_one_core(ARGS.core)
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from map_points import points  # noqa: E402
 
 from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG, map_step  # noqa: E402
 from tcaacg_jax.hybrid.rootfind import Illinois  # noqa: E402
-from tcaacg_jax.hybrid.stance import Stance, _first_event, _segment  # noqa: E402
+from tcaacg_jax.hybrid.stance import _first_event, _segment, stance_start_state  # noqa: E402
 from tcaacg_jax.model import guards  # noqa: E402
 from tcaacg_jax.model.liftoff import stance_start  # noqa: E402
 from tcaacg_jax.model.single_support import single_support_field  # noqa: E402
@@ -69,9 +68,7 @@ def segment_steps(q, p):
 
     def start(q, p):
         y0, valid = stance_start(q, p)
-        zero = jnp.zeros((), y0.dtype)
-        false, none = jnp.asarray(False), jnp.asarray(0, jnp.int32)
-        return Stance(zero, y0, false, none, ~valid, jnp.asarray(Status.OK, jnp.int32), false, zero, zero, none)
+        return stance_start_state(y0, ~valid)
 
     def one(s, p):
         t_max = CONFIG.max_step_time * guards.time_scale(p)
@@ -166,12 +163,10 @@ def main():
     )
     print(f"root finds: {root_finds}, {root_iterations} Illinois iterations in all (each the slowest member's)")
     print("\n| part of the chunk's step | ms | share |\n|---|---|---|")
+    lockstep = (iterations - total.mean()) * per_iteration
     rows = {
         f"solver iterations ({iterations} x {1e6 * per_iteration:.1f} us)": in_iterations,
-        f"of them, lockstep's extra ({iterations - total.mean():.1f} iterations over the mean member's)": (
-            iterations - total.mean()
-        )
-        * per_iteration,
+        f"of them, lockstep's extra ({iterations - total.mean():.1f} iterations over the mean member's)": lockstep,
         f"fixed costs of the {solves} solves run": in_fixed,
         f"the rest: {root_finds} root finds ({root_iterations} iterations), guards, heel strike, liftoff, "
         "bookkeeping": chunk_s - in_iterations - in_fixed,
@@ -180,7 +175,7 @@ def main():
         print(f"| {name} | {1e3 * seconds:.2f} | {seconds / chunk_s:.0%} |")
     print(
         f"\nwithout the lockstep of the solver iterations, at most "
-        f"{chunk_s / (chunk_s - rows[list(rows)[1]]):.2f}x the chunk's rate"
+        f"{chunk_s / (chunk_s - lockstep):.2f}x the chunk's rate"
     )
 
 

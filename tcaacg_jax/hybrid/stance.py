@@ -150,14 +150,11 @@ def _segment(p, config, t_max):
     return body
 
 
-def single_support(y0, p, config, t_max, done):
-    """Integrate single support from ``y0`` (at t = 0) to heel strike or failure.
-
-    Returns the final ``Stance`` (``y`` is the state just before heel strike when ``status`` is
-    OK; ``extending`` tells whether the spring was extending then) and the ``Segment`` record.
-    ``done`` marks members that are not to be integrated at all (invalid start states)."""
+def stance_start_state(y0, done) -> Stance:
+    """The ``Stance`` at liftoff (t = 0) from ``y0``: SS, unarmed, nothing lost yet; ``done``
+    marks a member not to be integrated at all (an invalid start state)."""
     zero = jnp.zeros((), y0.dtype)
-    start = Stance(
+    return Stance(
         t=zero,
         y=y0,
         extending=jnp.asarray(False),
@@ -169,6 +166,15 @@ def single_support(y0, p, config, t_max, done):
         stop_loss=zero,
         n_steps=jnp.asarray(0, jnp.int32),
     )
+
+
+def single_support(y0, p, config, t_max, done):
+    """Integrate single support from ``y0`` (at t = 0) to heel strike or failure.
+
+    Returns the final ``Stance`` (``y`` is the state just before heel strike when ``status`` is
+    OK; ``extending`` tells whether the spring was extending then) and the ``Segment`` record.
+    ``done`` marks members that are not to be integrated at all (invalid start states)."""
+    start = stance_start_state(y0, done)
     final, segments = jax.lax.scan(_segment(p, config, t_max), start, length=config.max_segments)
     unfinished = ~final.done
     final = final._replace(
