@@ -110,3 +110,24 @@ def test_grids_that_cannot_be_mapped_stay_in_memory(tmp_path, monkeypatch, capsy
         f"store: the result grids are kept in memory, not in {tmp_path} ([Errno 28] No space left on device)"
     ]
     assert not isinstance(out["status"], np.memmap) and np.all(out["status"] >= 0)
+
+
+def test_orbits_of_the_untracked_period_are_walked_from_not_tracked():
+    """An orbit of period ``atlas.UNTRACKED_PERIOD`` (8) goes to the walks from its own state:
+    no track chunk holds one (the rule doubles some periods, so later waves have them too), the
+    seed's walks start from the seed's state, and its point counts the attempt."""
+    tasks = []
+
+    class Recording(StandIn):
+        def submit(self, fn, kind, qs, periods, *rest):
+            tasks.append((kind, np.array(qs), periods))
+            return super().submit(fn, kind, qs, periods, *rest)
+
+    seed_q = np.array([0.5, 0.2, -0.1])
+    out = atlas(tc.Params(), AXES, {(80, 60): (seed_q, 8)}, chunk_size=256, executor=Recording(), search=False)
+    assert atlas_module.UNTRACKED_PERIOD == 8
+    tracked = np.concatenate([periods for kind, _, periods in tasks if kind == "track"])
+    assert len(tracked) > 1000 and tracked.max() < 8 and np.any(tracked == 4)
+    kind, qs, _ = tasks[0]
+    assert kind == "settle" and np.array_equal(qs, seed_q[None])
+    assert out["attempts"][80, 60] == 1 and out["status"][80, 60] == tc.Status.OK

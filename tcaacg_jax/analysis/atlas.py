@@ -55,6 +55,12 @@ from .store import load_chunk, save_chunk, store_key
 # or a block of walks (``batches.WALK_LANES``, two per point). A wave's steps of 9-16 points ran
 # in one chunk, one worker idle while it walked (18 s of the paper grid's 150 s on 2 workers).
 MIN_SHARE = 8
+# Orbits of period 8, the longest the walks tell apart, are walked from, not tracked: its window
+# in a period-doubling cascade is narrower than a cell of the paper's grid, and each Newton
+# iteration of its tracking costs 8 steps of the map with their Jacobians. On that grid the 64
+# period-8 orbits tracked arrived stable at none of their neighbours, in 14 % of the atlas's time,
+# and the walks found all 28 of its period-8 gaits (README, "Atlas throughput").
+UNTRACKED_PERIOD = 8
 OUTPUTS = (
     "status",
     "period",
@@ -411,7 +417,10 @@ def atlas(
             grid["attempts"][targets] += 1
             untracked[:] = True
         else:
-            by_period = [order[period[order] == p] for p in np.unique(period)[::-1]]
+            walked = period >= UNTRACKED_PERIOD
+            grid["attempts"][targets[walked]] += 1
+            untracked[walked] = True
+            by_period = [order[period[order] == p] for p in np.unique(period[~walked])[::-1]]
             track = lambda places: (q[places], period[places], walker[places])  # noqa: E731
             run_chunks(wave, "track", targets, by_period, track, merge_track)
         rest = order[untracked[order]]

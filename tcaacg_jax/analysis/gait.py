@@ -98,7 +98,8 @@ def fixed_point(
 
     Each iteration solves ``(DG^P - I) dq = -(G^P(q) - q)`` and takes the longest of the steps
     ``dq, dq/2, ..., dq/16`` that walks and reduces the residual; it stops when the residual is
-    below ``tol``, after ``max_iter`` iterations, or when no step helps. Jit/vmap-able; needs a
+    below ``tol``, after ``max_iter`` iterations, when no step helps, or at once when the step
+    from ``q0`` itself fails. Jit/vmap-able; needs a
     forward-mode config (the default). Jitted (``period``, ``config``, ``tol``, ``max_iter``
     static): called eagerly, its ``while_loop`` would be compiled again at every call."""
 
@@ -170,12 +171,15 @@ def newton_pass(c: NewtonState, trial) -> tuple[NewtonState, jax.Array]:
     """The state after evaluating ``trial`` at ``newton_next_point(c)``, and whether the trial
     became the best."""
     better = ~c.started | (trial.norm < c.best.norm)
-    give_up = ~better & (c.scale <= 1 / 16)
+    # A start whose own step fails leaves Newton nothing to go by (no residual; the Jacobian is
+    # a failed step's), so it stops there instead of halving a step along that Jacobian: on the
+    # paper grid's atlas none of 862 such starts converged, in 5 more passes each.
+    give_up = (~better & (c.scale <= 1 / 16)) | (~c.started & ~jnp.isfinite(trial.norm))
     best = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), trial, c.best)
     dq = jnp.linalg.solve(best.jac, -best.res)
     dq = jnp.where(better, jnp.where(jnp.all(jnp.isfinite(dq)), dq, jnp.zeros_like(dq)), c.dq)
     scale = jnp.where(better, 1.0, c.scale / 2)
-    iterations = c.iterations + jnp.where(c.started & (better | give_up), 1, 0)
+    iterations = c.iterations + jnp.where(give_up | (c.started & better), 1, 0)
     return NewtonState(iterations, jnp.asarray(True), give_up, best, dq, scale), better
 
 
