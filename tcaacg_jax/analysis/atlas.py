@@ -6,7 +6,7 @@ waves: wave 0 solves the seed points; each later wave solves every not-yet-solve
 point in as many parameter sub-steps as it needs (``attractors.continued_attractors``): where
 the orbit arrives stable it is the attractor; where it lost stability on the way (a
 period-doubling band) or could not be followed, walks from the tracked state find the new
-attractor. A point that failed from one neighbour is tried once more from another. When the
+attractor. Orbits of period 8 (``UNTRACKED_PERIOD``) are walked from without being followed. A point that failed from one neighbour is tried once more from another. When the
 waves stop, the points no wave reached walk from the orbit of the nearest solved point (a
 bridging wave, across bands without gaits: a walker started in the nearest gait; its orbit is
 not followed there, since the band between has no orbit to follow); when those stop too,
