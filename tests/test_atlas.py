@@ -160,6 +160,21 @@ def test_the_batched_newton_from_the_host_takes_the_steps_of_fixed_point(base, p
     assert infos.status[3] != tc.Status.OK
 
 
+def test_newton_stops_at_a_start_whose_own_step_fails(base, p2_gait, monkeypatch):
+    """Newton has no residual to reduce from a start whose own step fails: one pass, the start
+    kept (it used to halve a step made from the failed step's Jacobian five times more)."""
+    from tcaacg_jax.analysis import batches
+    from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
+
+    passes, step = [], batches.linearised_steps
+    monkeypatch.setattr(batches, "linearised_steps", lambda *args: passes.append(1) or step(*args))
+    start = np.asarray(p2_gait.q)[None] + np.array([[-2.5, 0.0, 0.0]])
+    newton, infos = batches.newton(start, base.replace(r0=jnp.full(1, P2["r0"])), DEFAULT_CONFIG, 1e-9, 30, 32)
+    assert len(passes) == 1 and infos.status[0] != tc.Status.OK
+    assert not newton.converged[0] and newton.iterations[0] == 1
+    np.testing.assert_array_equal(newton.q[0], start[0])
+
+
 def test_tracking_in_a_mixed_block_follows_a_gait_down_to_small_spring_compression(base):
     """Four walkers, theta_trig -0.6 to 0.26 rad, tracked from r0 0.012 to 0.008 m in one
     vmapped block (the gait there does not depend on the trigger: it moves from theta_s' 0.336
