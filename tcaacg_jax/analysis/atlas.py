@@ -6,10 +6,11 @@ waves: wave 0 solves the seed points; each later wave solves every not-yet-solve
 point in as many parameter sub-steps as it needs (``attractors.continued_attractors``): where
 the orbit arrives stable it is the attractor; where it lost stability on the way (a
 period-doubling band) or could not be followed, walks from the tracked state find the new
-attractor. Orbits of period 8 (``UNTRACKED_PERIOD``) are walked from without being followed. A point that failed from one neighbour is tried once more from another. When the
-waves stop, the points no wave reached walk from the orbit of the nearest solved point (a
-bridging wave, across bands without gaits: a walker started in the nearest gait; its orbit is
-not followed there, since the band between has no orbit to follow); when those stop too,
+attractor. Orbits of period 8 (``UNTRACKED_PERIOD``) are walked from without being followed.
+A point that failed from one neighbour is tried once more from another. When the waves stop,
+the points no wave reached walk from the orbit of the nearest solved point (a bridging wave,
+across bands without gaits: a walker started in the nearest gait; its orbit is not followed
+there, since the band between has no orbit to follow); when those stop too,
 ``find_gait`` (what ``tcaacg walk`` does) searches every point still without a gait
 (``search=True``), and the waves go on from what it found. Only solved points are ever
 continued from: a failure's state is never used.
@@ -413,16 +414,14 @@ def atlas(
             untracked[places[~arrived]] = True
             start[places[~arrived]] = out["start"][~arrived]
 
-        if kind == "bridge":
-            grid["attempts"][targets] += 1
-            untracked[:] = True
-        else:
-            walked = period >= UNTRACKED_PERIOD
-            grid["attempts"][targets[walked]] += 1
-            untracked[walked] = True
-            by_period = [order[period[order] == p] for p in np.unique(period[~walked])[::-1]]
-            track = lambda places: (q[places], period[places], walker[places])  # noqa: E731
-            run_chunks(wave, "track", targets, by_period, track, merge_track)
+        # Walked from the source's orbit without tracking it: every point of a bridging wave,
+        # and the orbits of the untracked period.
+        walked = (kind == "bridge") | (period >= UNTRACKED_PERIOD)
+        grid["attempts"][targets[walked]] += 1
+        untracked[walked] = True
+        by_period = [order[period[order] == p] for p in np.unique(period[~walked])[::-1]]
+        track = lambda places: (q[places], period[places], walker[places])  # noqa: E731
+        run_chunks(wave, "track", targets, by_period, track, merge_track)
         rest = order[untracked[order]]
         if len(rest):
             settle = lambda places: (start[places], None, targets[places])  # noqa: E731
