@@ -131,3 +131,37 @@ def test_orbits_of_the_untracked_period_are_walked_from_not_tracked():
     kind, qs, _ = tasks[0]
     assert kind == "settle" and np.array_equal(qs, seed_q[None])
     assert out["attempts"][80, 60] == 1 and out["status"][80, 60] == tc.Status.OK
+
+
+@pytest.mark.parametrize("walk_finds_one", [True, False])
+def test_the_seed_is_the_centres_settle_walk_and_find_gait_only_where_it_finds_none(monkeypatch, walk_finds_one):
+    """``sweep``'s seed: the settle chunk from the default start at the grid's centre (a worker's
+    warm-up), with no ``find_gait``; where that walk gives no stable gait, ``find_gait`` from the
+    centre outwards. The atlas itself is not run here."""
+    from tcaacg_jax.analysis import search
+
+    calls, seeds = [], {}
+
+    def walk(kind, walker, n_iter):
+        calls.append(("walk", kind, float(walker.trig), n_iter))
+        status = tc.Status.OK if walk_finds_one else tc.Status.FALL_BACK
+        return {"status": np.array([status]), "max_abs_eig": [0.5], "q": np.array([[1.0, 2.0, 3.0]]), "period": [2]}
+
+    def gait(walker):
+        calls.append(("find_gait", float(walker.trig)))
+        found = float(walker.trig) == 0.3  # not at the centre: the next nearest cell
+        return search.Gait(status="ok" if found else "no_gait", period=1, fixed_point=[4.0, 5.0, 6.0])
+
+    monkeypatch.setattr(atlas_module, "warm_up", walk)
+    monkeypatch.setattr(search, "find_gait", gait)
+    monkeypatch.setattr(atlas_module, "atlas", lambda base, axes, found, **_: seeds.update(found))
+    monkeypatch.setattr(atlas_module, "to_dataset", lambda *args: None)
+    tc.sweep({"trig": [0.1, 0.2, 0.3]}, workers=1, n_iter=7, progress=False)
+    if walk_finds_one:
+        assert calls == [("walk", "settle", 0.2, 7)]
+        ((cell, (q, period)),) = seeds.items()
+        assert cell == (1,) and q.tolist() == [1.0, 2.0, 3.0] and period == 2
+    else:
+        assert calls == [("walk", "settle", 0.2, 7), ("find_gait", 0.2), ("find_gait", 0.1), ("find_gait", 0.3)]
+        ((cell, (q, period)),) = seeds.items()
+        assert cell == (2,) and q.tolist() == [4.0, 5.0, 6.0] and period == 1

@@ -156,18 +156,26 @@ def _rows_of(walker: Params, n: int) -> dict:
 WARM_UP_KINDS = ("track", "settle")  # the kinds whose programs a worker loads before the first wave
 
 
-def warm_up(kind: str, walker: Params) -> None:
+def warm_up(kind: str, walker: Params, n_iter: int = 2) -> dict:
     """Load or compile the programs of ``kind`` chunks in this process, by solving one chunk of
-    one point of that kind at the scalar ``walker`` from ``search.default_start`` (two steps of
-    walk: the step counts are traced, so the programs are those of any chunk); its result is
-    unused. ``sweep`` runs it in each worker while it searches the seed, so that the workers'
-    start (spawning, imports, programs) overlaps the search and each program is compiled by one
-    worker, not by each in turn on the first wave's critical path."""
+    one point of that kind at the scalar ``walker`` from ``search.default_start`` (the step
+    counts are traced, so the programs are those of any chunk, whatever ``n_iter``); returns the
+    chunk's outputs. ``sweep`` runs one in each worker before the first wave, so that the
+    workers' start (spawning, imports, programs) comes first and each program is compiled by
+    one worker, not by each in turn on the first wave's critical path; the settle worker's is
+    the seed's walk (``sweep``)."""
     from .search import default_start
 
     fields = _rows_of(walker, 1)
     q = default_start(walker)[None]
-    solve_chunk(kind, q, np.ones(1, np.int64), fields, fields, walker.mode, 2, walker.pushoff_timing)
+    return solve_chunk(kind, q, np.ones(1, np.int64), fields, fields, walker.mode, n_iter, walker.pushoff_timing)
+
+
+def _stable_seed(out: dict):
+    """``(q, period)`` of a one-point chunk's outputs where they hold a stable gait, else None."""
+    if int(out["status"][0]) == Status.OK and float(out["max_abs_eig"][0]) < 1:
+        return np.asarray(out["q"][0], np.float64), int(out["period"][0])
+    return None
 
 
 # Chunks submitted ahead of the one being merged: enough that the workers never wait for the host,
@@ -542,10 +550,12 @@ def sweep(
     """The atlas of a walker over ``axes`` (``{field: values}``, one or two fields), seeded and
     run as ``tcaacg atlas`` does; returns the ``xarray.Dataset`` of ``to_dataset``.
 
-    ``scalars``: the walker's other fields (defaults otherwise). The seed is the gait
-    ``find_gait`` finds at the grid point nearest the centre, trying the three points nearest
-    it, then points a quarter, a half and three quarters of the way out (basins are small, so
-    the coarse search misses some walking points). ``workers > 1`` runs chunks in that many
+    ``scalars``: the walker's other fields (defaults otherwise). The seed is the stable gait
+    that a settle chunk (``attractors_batch``, what a wave does at a point) finds from
+    ``search.default_start`` at the grid point nearest the centre; where it finds none, the gait
+    ``find_gait`` finds there, trying the three points nearest the centre, then points a
+    quarter, a half and three quarters of the way out (basins are small, so the coarse search
+    misses some walking points). ``workers > 1`` runs chunks in that many
     processes: those of ``executor`` if given (so several sweeps share its compiled programs),
     else of a pool spawned for this sweep. ``log``: a callable for one-line messages.
     ``search``: ``find_gait`` at every point continuation leaves without a gait (``atlas``).
@@ -572,27 +582,38 @@ def sweep(
     own = executor is None and workers > 1
     if own:
         executor = process_pool(workers)
-    if workers > 1:
-        # The workers start (and load or compile their programs) while this process searches.
-        for w in range(workers):
-            executor.submit(warm_up, WARM_UP_KINDS[w % len(WARM_UP_KINDS)], walker(cells[0]))
     try:
-        # The three cells nearest the centre, then every quarter of the grid, each once.
-        for seed in dict.fromkeys(cells[:3] + cells[quarter::quarter]):
-            base = walker(seed)
-            if log is not None:
-                log("seed: searching a gait at " + ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, seed)))
-            gait = find_gait(base)
-            if gait.status == "ok":
-                break
+        # The seed first walks from the default start at the centre as any point of a wave does
+        # (a settle chunk), in the programs the waves use: with workers, that walk is the settle
+        # worker's warm-up, so this process compiles nothing (``find_gait``'s own programs cost
+        # it 45 s from a cold cache, beside the workers compiling theirs).
+        seed = cells[0]
+        if log is not None:
+            log("seed: walking from the default start at " + _cell_text(names, axes, seed))
+        if workers > 1:
+            kinds = [WARM_UP_KINDS[w % len(WARM_UP_KINDS)] for w in range(workers)]
+            warm_ups = [executor.submit(warm_up, kind, walker(seed), n_iter) for kind in kinds]
+            found = _stable_seed(warm_ups[kinds.index("settle")].result())
         else:
-            raise ValueError(
-                "no gait found near the grid centre to continue from; choose ranges around a walking point"
-            )
+            found = _stable_seed(warm_up("settle", walker(seed), n_iter))
+        if found is None:
+            # find_gait at the three cells nearest the centre, then every quarter of the grid, each once.
+            for seed in dict.fromkeys(cells[:3] + cells[quarter::quarter]):
+                if log is not None:
+                    log("seed: searching a gait at " + _cell_text(names, axes, seed))
+                gait = find_gait(walker(seed))
+                if gait.status == "ok":
+                    found = (np.asarray(gait.fixed_point), gait.period)
+                    break
+            else:
+                raise ValueError(
+                    "no gait found near the grid centre to continue from; choose ranges around a walking point"
+                )
+        base = walker(seed)
         result = atlas(
             base,
             axes,
-            {seed: (np.asarray(gait.fixed_point), gait.period)},
+            {seed: found},
             n_iter=n_iter,
             chunk_size=chunk_size,
             workers=workers,
@@ -605,6 +626,10 @@ def sweep(
         if own:
             executor.shutdown()
     return to_dataset(result, base, axes)
+
+
+def _cell_text(names, axes, cell) -> str:
+    return ", ".join(f"{n}={axes[n][i]:g}" for n, i in zip(names, cell))
 
 
 def point_params(ds, index: tuple) -> Params:

@@ -72,13 +72,17 @@ class Dopri8(diffrax.AbstractAdaptiveSolver):
             # once for the whole batch, as diffrax's own FSAL solvers do.
             f = jax.lax.cond(unvmap_any(made_jump), lambda: terms.vf(t0, y0, args), lambda: f)
         h = terms.contr(t0, t1)
+        # One jitted function for the 13 evaluations, so that they share one trace and JAX's
+        # transformations (jvp, vmap, and the repeated passes of their loop rules) handle it
+        # once: tracing the step with its Jacobian took 0.75x the time (README, "Atlas throughput").
+        vf = jax.jit(lambda t, y, args: terms.vf(t, y, args))
         ks = [terms.prod(f, h)]
         for c_i, a_i in zip(_TABLEAU.c, _TABLEAU.a_lower):
             z = y0
             for a_ij, k_j in zip(a_i, ks):
                 if a_ij != 0:
                     z = z + a_ij * k_j
-            f = terms.vf(t0 + c_i * (t1 - t0), z, args)
+            f = vf(t0 + c_i * (t1 - t0), z, args)
             ks.append(terms.prod(f, h))
         # The last z is y1 and the last f is f(t1, y1), the next step's first stage.
         y_error = sum(b * k for b, k in zip(_TABLEAU.b_error, ks) if b != 0)

@@ -8,6 +8,7 @@ and importing it costs every process about 0.4 s.
 from typing import TYPE_CHECKING
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 if TYPE_CHECKING:
@@ -79,6 +80,9 @@ class SolverConfig(eqx.Module):
         from .rootfind import Illinois
 
         adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        # Jitted for the reason ``rk.Dopri8`` jits the field: diffrax evaluates the guard at
+        # every step's end and in each root-find iteration.
+        guard = None if guard is None else jax.jit(guard)
         event = (
             None
             if guard is None
