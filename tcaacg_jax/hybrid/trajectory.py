@@ -47,10 +47,39 @@ def _record(q, params, config):
     return step(q, params, config)
 
 
+# The dense re-integration of each phase, with what a stride reports along it, as one saved
+# program per phase kind: a figure's strides then load their code instead of tracing a solve and
+# compiling a handful of eager vmaps for each (the main job's figure, warm: 3.9-4.6 s against 7.2-8.0 s).
+@saved
 @eqx.filter_jit
-def _dense(field, t0, t1, y0, args, n: int, config: SolverConfig, dtmax=None):
-    sol = config.solve(field, t0, t1, y0, args, dtmax=dtmax, ts=jnp.linspace(t0, t1, n))
-    return sol.ts, sol.ys
+def _single_support_dense(t0, t1, y0, params, extending, n: int, spring: bool, config: SolverConfig):
+    """A single-support segment at ``n`` times from ``t0`` to ``t1``: ``(ts, ys, F_p, F_i,
+    energy)``; ``spring``: the spring acts (the solver's step is bounded, ``spring_dtmax``)."""
+    dtmax = config.spring_dtmax(params) if spring else None
+    sol = config.solve(
+        single_support_field, t0, t1, y0, (params, extending, None), dtmax=dtmax, ts=jnp.linspace(t0, t1, n)
+    )
+    along = [jax.vmap(f, (0, None))(sol.ys, params) for f in (propulsive_force, impeding_force, single_support_energy)]
+    return sol.ts, sol.ys, *along
+
+
+@saved
+@eqx.filter_jit
+def _double_support_dense(t0, t1, z0, params, step_length, n: int, config: SolverConfig):
+    """Double support at ``n`` times from ``t0`` to ``t1``: ``(ts, zs, rear leg angle, rear
+    leg length, energy)``."""
+    sol = config.solve(
+        double_support_field,
+        t0,
+        t1,
+        z0,
+        (params, step_length),
+        dtmax=config.spring_dtmax(params),
+        ts=jnp.linspace(t0, t1, n),
+    )
+    w, r, _, _ = jax.vmap(rear_leg, (0, None, None))(sol.ys, step_length, params)
+    energy = jax.vmap(double_support_energy, (0, None, None))(sol.ys, step_length, params)
+    return sol.ts, sol.ys, jnp.arctan2(w[:, 0], w[:, 1]), r, energy
 
 
 @dataclass(frozen=True)
@@ -97,33 +126,22 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
         if not float(t1) > float(t0):
             continue
         extending = rec.segments.extending[i]
-        dtmax = config.spring_dtmax(params) if bool(extending) else None
-        ts, ys = _dense(
-            single_support_field, t0, t1, rec.segments.y0[i], (params, extending, None), points_per_phase, config, dtmax
+        ts, ys, force_p, force_i, energy = _single_support_dense(
+            t0, t1, rec.segments.y0[i], params, extending, points_per_phase, bool(extending), config
         )
-        ys = np.asarray(ys)
-        force_p = np.asarray(jax.vmap(propulsive_force, (0, None))(jnp.asarray(ys), params))
-        force_i = np.asarray(jax.vmap(impeding_force, (0, None))(jnp.asarray(ys), params))
-        energy = np.asarray(jax.vmap(single_support_energy, (0, None))(jnp.asarray(ys), params))
+        ts, ys = np.asarray(ts), np.asarray(ys)
         phase = np.full(len(ts), int(extending))
-        parts.append((np.asarray(ts), ys[:, 0], ys[:, 4], ys[:, 2], force_p, force_i, phase, energy))
-    if status == Status.OK and float(rec.liftoff_time) > float(rec.strike_time):
-        ts, zs = _dense(
-            double_support_field,
-            rec.strike_time,
-            rec.liftoff_time,
-            rec.ds_start,
-            (params, rec.step_length),
-            points_per_phase,
-            config,
-            config.spring_dtmax(params),
-        )
-        w, r, _, _ = jax.vmap(rear_leg, (0, None, None))(zs, rec.step_length, params)
-        rear_angle = np.arctan2(np.asarray(w[:, 0]), np.asarray(w[:, 1]))
-        nan = np.full(len(ts), np.nan)
-        energy = np.asarray(jax.vmap(double_support_energy, (0, None, None))(zs, rec.step_length, params))
         parts.append(
-            (np.asarray(ts), rear_angle, np.asarray(zs[:, 0]), np.asarray(r), nan, nan, np.full(len(ts), 2), energy)
+            (ts, ys[:, 0], ys[:, 4], ys[:, 2], np.asarray(force_p), np.asarray(force_i), phase, np.asarray(energy))
+        )
+    if status == Status.OK and float(rec.liftoff_time) > float(rec.strike_time):
+        ts, zs, rear_angle, r, energy = _double_support_dense(
+            rec.strike_time, rec.liftoff_time, rec.ds_start, params, rec.step_length, points_per_phase, config
+        )
+        ts, zs = np.asarray(ts), np.asarray(zs)
+        nan = np.full(len(ts), np.nan)
+        parts.append(
+            (ts, np.asarray(rear_angle), zs[:, 0], np.asarray(r), nan, nan, np.full(len(ts), 2), np.asarray(energy))
         )
     columns = [np.concatenate(c) for c in zip(*parts)]
     t, theta_s = columns[0], columns[1]
