@@ -173,7 +173,7 @@ def warm_up(kind: str, walker: Params, n_iter: int = 2) -> dict:
 
 def _stable_seed(out: dict):
     """``(q, period)`` of a one-point chunk's outputs where they hold a stable gait, else None."""
-    if int(out["status"][0]) == Status.OK and float(out["max_abs_eig"][0]) < 1:
+    if stable_mask(out)[0]:
         return np.asarray(out["q"][0], np.float64), int(out["period"][0])
     return None
 
@@ -647,8 +647,9 @@ def dataset_statics(ds) -> dict:
 
 
 def stable_mask(ds) -> np.ndarray:
-    """Grid points with a stable gait of any period (status OK, lambda_max < 1)."""
-    return (ds["status"].values == Status.OK) & (ds["max_abs_eig"].values < 1)
+    """Grid points with a stable gait of any period (status OK, lambda_max < 1), of an atlas
+    dataset or of a chunk's outputs (``solve_chunk``)."""
+    return (np.asarray(ds["status"]) == Status.OK) & (np.asarray(ds["max_abs_eig"]) < 1)
 
 
 def breakdown(ds) -> dict:

@@ -52,13 +52,13 @@ def _record(q, params, config):
 # compiling a handful of eager vmaps for each (the main job's figure, warm: 3.9-4.6 s against 7.2-8.0 s).
 @saved
 @eqx.filter_jit
-def _single_support_dense(t0, t1, y0, params, extending, n: int, spring: bool, config: SolverConfig):
+def _single_support_dense(t0, t1, y0, params, n: int, extending: bool, config: SolverConfig):
     """A single-support segment at ``n`` times from ``t0`` to ``t1``: ``(ts, ys, F_p, F_i,
-    energy)``; ``spring``: the spring acts (the solver's step is bounded, ``spring_dtmax``)."""
-    dtmax = config.spring_dtmax(params) if spring else None
-    sol = config.solve(
-        single_support_field, t0, t1, y0, (params, extending, None), dtmax=dtmax, ts=jnp.linspace(t0, t1, n)
-    )
+    energy)``; ``extending``: the spring extends (SSP; the solver's step is then bounded,
+    ``spring_dtmax``)."""
+    dtmax = config.spring_dtmax(params) if extending else None
+    args = (params, jnp.asarray(extending), None)
+    sol = config.solve(single_support_field, t0, t1, y0, args, dtmax=dtmax, ts=jnp.linspace(t0, t1, n))
     along = [jax.vmap(f, (0, None))(sol.ys, params) for f in (propulsive_force, impeding_force, single_support_energy)]
     return sol.ts, sol.ys, *along
 
@@ -125,9 +125,9 @@ def stride(q, params, points_per_phase: int = 200, config: SolverConfig = DEFAUL
         t0, t1 = rec.segments.t0[i], rec.segments.t1[i]
         if not float(t1) > float(t0):
             continue
-        extending = rec.segments.extending[i]
+        extending = bool(rec.segments.extending[i])
         ts, ys, force_p, force_i, energy = _single_support_dense(
-            t0, t1, rec.segments.y0[i], params, extending, points_per_phase, bool(extending), config
+            t0, t1, rec.segments.y0[i], params, points_per_phase, extending, config
         )
         ts, ys = np.asarray(ts), np.asarray(ys)
         phase = np.full(len(ts), int(extending))
