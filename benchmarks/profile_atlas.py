@@ -6,7 +6,7 @@ Runs ``tcaacg_jax.sweep`` in this process (one worker, no ``find_gait`` search) 
 call of the programs an atlas's chunks run: ``_track_batch`` (step 1 of a wave: the
 neighbour's orbit followed to each point, ``continuation.track_queue``), then step 2,
 ``attractors_batch``: ``batches.linearised_steps`` (a step and its Jacobian: Newton's passes, the
-walks' starts and DG^P), ``batches._walks`` (the walks and the polish's steps) and the small
+walks' starts and DG^P), ``batches._walk_queue`` (the walks and the polish's steps) and the small
 linear-algebra programs between them. The first
 call of each program is reported apart (it loads or compiles it); later first calls of the same
 program at another shape are not told apart, so
@@ -24,7 +24,7 @@ import numpy as np
 
 PROGRAMS = (  # (module of tcaacg_jax.analysis, program)
     ("attractors", "_track_batch"),
-    ("batches", "_walks"),
+    ("batches", "_walk_queue"),
     ("batches", "linearised_steps"),
     ("batches", "_newton_passes"),
     ("batches", "_newton_results"),

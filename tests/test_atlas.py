@@ -223,6 +223,31 @@ def test_a_tracking_queue_refills_its_lanes_without_changing_an_orbit(base):
     np.testing.assert_allclose(starts, np.concatenate([h[1] for h in parts]), atol=1e-7)
 
 
+def test_a_walk_queue_refills_its_lanes_without_changing_a_walk(base, p2_gait):
+    """20 walks in one queue of 4 lanes (``batches.walks``: a lane whose walk has ended takes the
+    next) give what the same walks give 4 at a time, in one round each: starts around p2's gait,
+    some of which fall, 0 to 60 steps, every other walk stopping once settled."""
+    from tcaacg_jax.analysis import batches
+    from tcaacg_jax.hybrid.poincare import DEFAULT_CONFIG
+
+    n, rng = 20, np.random.default_rng(1)
+    starts = np.asarray(p2_gait.q) + rng.normal(0, [0.05, 0.02, 0.1], (n, 3))
+    walkers = base.replace(r0=jnp.full(n, P2["r0"]))
+    n_steps, tol = rng.integers(0, 60, n), np.where(np.arange(n) % 2, batches.NEVER_SETTLES, 1e-6)
+    whole = batches.walks(starts, walkers, n_steps, tol, DEFAULT_CONFIG, lanes=4)
+    parts = [
+        batches.walks(
+            starts[h], jax.tree_util.tree_map(lambda a, h=h: a[h], walkers), n_steps[h], tol[h], DEFAULT_CONFIG, lanes=4
+        )
+        for h in (slice(i, i + 4) for i in range(0, n, 4))
+    ]
+    states, infos, status = (np.concatenate(x) for x in zip(*[(p[0], p[1].step_time, p[2]) for p in parts]))
+    np.testing.assert_array_equal(whole[2], status)
+    assert 0 < np.sum(status == tc.Status.OK) < n  # walks that end on a fall, and walks that walk
+    np.testing.assert_allclose(whole[0], states, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(whole[1].step_time, infos, rtol=0, atol=1e-9)
+
+
 def test_atlas_dataset_is_labelled_and_saves_to_netcdf(base, one_chunk, tmp_path):
     ds = to_dataset(one_chunk, base, AXES)
     assert ds["fixed_point"].dims == ("r0", "trig", "component")

@@ -53,7 +53,7 @@ from ..model.status import PUSHOFF_CLASS_NAMES, STATUS_NAMES, Status
 from .store import load_chunk, save_chunk, store_key
 
 # The fewest points worth a worker's chunk of their own: a round of the tracking queue's 8 lanes,
-# or a block of walks (``batches.WALK_LANES``, two per point). A wave's steps of 9-16 points ran
+# or a round of the walks' lanes (``batches.WALK_LANES``, two walks per point). A wave's steps of 9-16 points ran
 # in one chunk, one worker idle while it walked (18 s of the paper grid's 150 s on 2 workers).
 MIN_SHARE = 8
 # Orbits of period 8, the longest the walks tell apart, are walked from, not tracked: its window

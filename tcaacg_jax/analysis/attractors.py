@@ -188,13 +188,13 @@ def _roll_rows(x, shift):
 def _leave(newton, qs, params, n_iter, detect_tol, tol, newton_steps, config, size) -> Attractor:
     """One round of ``attractor``'s two walks at each row (numpy leaves): from either side of
     Newton's point ``newton.q`` where it converged, else of ``qs``; the walk that settles
-    reported, a stable one first. Programs run in blocks of ``size`` rows, the walks in blocks of
-    ``batches.WALK_LANES``."""
+    reported, a stable one first. Programs run in blocks of ``size`` rows, the walks in queues
+    (``batches.walks``)."""
     count = len(qs)
     centres = np.where(np.asarray(newton.converged)[:, None], np.asarray(newton.q), qs)
     jacobians = batches.jacobians(centres, params, config, size)
     starts = batches.in_blocks(_leave_starts, size, (jacobians, centres)).reshape(2 * count, 3)
-    # The two walks of a walker side by side, so that a block of walks holds those of ``size`` walkers.
+    # The two walks of a walker side by side in the queue.
     both = _settle(
         starts,
         jax.tree_util.tree_map(batches.rows(np.repeat(np.arange(count), 2)), params),
@@ -317,8 +317,9 @@ def attractors_batch(
        reported stopped, gathered into blocks of their own (no walker that settled waits).
     Vmapped code runs in lockstep, so each stage runs only where it is needed (a Newton pass
     only for the iterations still running, the polish only for the walks that settled), in
-    vmapped blocks of ``sub_batch`` rows (the walks, two per walker, of ``batches.WALK_LANES``;
-    the last block padded): one compiled shape of each program serves every batch size."""
+    vmapped blocks of ``sub_batch`` rows (the last block padded; the walks, two per walker, in
+    queues whose lanes take the next walk as one ends, ``batches.walks``): one compiled shape of
+    each program serves every batch size."""
     qs = np.asarray(qs, np.float64)
     newton, infos = batches.newton(qs, params, config, tol, newton_iter, sub_batch)
     result = batches.in_blocks(_period_one_attractors, sub_batch, (newton, infos))

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.blocks import blocks
+from ..hybrid.blocks import blocks, lane_pool
 from ..hybrid.poincare import step
 from ..hybrid.programs import saved
 from .gait import (
@@ -33,17 +33,19 @@ from .gait import (
     newton_running,
     newton_start,
     newton_trial,
-    walk_tail,
+    walk_going,
+    walk_start,
+    walk_step,
 )
 
 TAIL = 2 * PERIODS[-1] + 1  # states a walk keeps: the last 2 x 8 + 1 decide its period
-# Rows per compiled block of walks (``walks``; the attractor search and ``find_gait`` share the
-# shape). A vmapped walk runs until its block's longest walk ends, and a padded row costs what
-# a real one does: in a 41 x 23 atlas 13 % of the lane-steps of 64-row blocks were of walks
-# still walking. 16 rows ran the atlas's walks in 0.41x the time of 64, the same results bit
-# for bit, although a full block of 16 takes 1.27x the time per walker-step of a block of 64
-# (benchmarks/profile_atlas.py, README "Atlas throughput").
+# Walks run in queues of ``WALK_QUEUE`` rows, ``WALK_LANES`` at a time (``hybrid.blocks.lane_pool``):
+# a lane whose walk has ended (a fall, its steps done, settled) takes the next walk of the queue.
+# Vmapped blocks of walks ran until the block's longest walk ended, every lane with it (in a
+# 41 x 23 atlas 13 % of the lane-steps of blocks of 64 were of walks still walking), so they were
+# cut to blocks of 16, whose steps cost 1.27x those of 64 per walker (README "Atlas throughput").
 WALK_LANES = 16
+WALK_QUEUE = 128
 NEVER_SETTLES = -np.inf  # the settling tolerance of a walk that walks all its steps
 
 
@@ -97,18 +99,41 @@ def jacobians(qs, params, config, size):
 
 @saved
 @eqx.filter_jit
-def _walks(qs, params, n_steps, settle_tol, config):
-    return jax.vmap(lambda q, p, n, tol: walk_tail(q, p, n, config, TAIL, tol))(qs, params, n_steps, settle_tol)
+def _walk_queue(qs, params, n_steps, settle_tol, n, config, lanes):
+    """``gait.walk_tail`` from the first ``n`` rows (traced: one program for every count up to the
+    queue's length), ``lanes`` at a time: ``(states, infos, status)`` of each row."""
+
+    def going(w, row):
+        return walk_going(w, row[2], row[3])
+
+    def start(row):
+        w = walk_start(row[0], row[1], config, TAIL)
+        return w, going(w, row)
+
+    def tick(state, row):
+        w, on = state
+        w = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), walk_step(w, row[1], config), w)
+        return w, going(w, row)
+
+    return lane_pool(
+        start, tick, lambda state: ~state[1], lambda state: (state[0].states, state[0].infos, state[0].status),
+        (qs, params, n_steps, settle_tol), n, lanes,
+    )  # fmt: skip
 
 
-def walks(qs, params, n_steps, settle_tol, config, size=WALK_LANES):
+def walks(qs, params, n_steps, settle_tol, config, lanes=WALK_LANES):
     """``gait.walk_tail`` from each row of ``qs`` (n, 3) for the walkers ``params`` (batch (n,)):
     up to ``n_steps[i]`` steps, stopping at a failure or once settled to ``settle_tol[i]``
-    (``NEVER_SETTLES``: never), in blocks of ``size``. Returns ``(states (n, TAIL, 3), infos
-    (n, TAIL), status (n,))``, numpy."""
+    (``NEVER_SETTLES``: never), in queues of ``WALK_QUEUE`` rows walked ``lanes`` at a time.
+    Returns ``(states (n, TAIL, 3), infos (n, TAIL), status (n,))``, numpy."""
     n_steps = np.asarray(n_steps, np.int64)
     settle_tol = np.asarray(settle_tol, np.float64)
-    return in_blocks(_walks, size, (qs, params, n_steps, settle_tol), config)
+    parts = []
+    for block, padded in blocks(np.arange(len(n_steps)), WALK_QUEUE):
+        batched = jax.tree_util.tree_map(rows(padded), (qs, params, n_steps, settle_tol))
+        out = _walk_queue(*batched, jnp.asarray(len(block)), config, lanes)
+        parts.append(jax.tree_util.tree_map(lambda x, n=len(block): np.asarray(x)[:n], out))
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
 
 
 @saved

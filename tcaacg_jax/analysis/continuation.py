@@ -60,6 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..hybrid.blocks import lane_pool
 from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
@@ -208,34 +209,15 @@ def track_queue(qs, p_from, p_to, n, period: int, config: SolverConfig = DEFAULT
     ``period`` and ``settings`` static) serves every queue length up to N; and ``period`` too,
     with ``length`` in ``settings`` (``_TrackMachine``)."""
     machine = _TrackMachine(period, config, **settings)
-    size = qs.shape[0]
-    lanes = min(lanes, size)
-
-    def take(tree, items):  # the lanes' rows; an index past the queue reads its last row (never used)
-        return jax.tree_util.tree_map(lambda a: a[jnp.minimum(items, size - 1)], tree)
-
-    def select(mask, new, old):  # per lane
-        return jax.tree_util.tree_map(
-            lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), new, old
-        )
-
-    def start(items):
-        return jax.vmap(machine.start)(take(qs, items), take(p_from, items))
-
-    def body(c):
-        s, items, queued, out = c
-        s = jax.vmap(machine.tick)(s, take(p_from, items), take(p_to, items))
-        done = s.finished & (items < n)
-        result = jax.vmap(machine.result)(s)
-        out = jax.tree_util.tree_map(lambda o, r: o.at[jnp.where(done, items, size)].set(r, mode="drop"), out, result)
-        items = jnp.where(done, queued + jnp.cumsum(done) - 1, items)
-        return select(done, start(items), s), items, queued + jnp.sum(done), out
-
-    items = jnp.arange(lanes)
-    s = start(items)
-    out = jax.tree_util.tree_map(lambda a: jnp.zeros((size,) + a.shape[1:], a.dtype), jax.vmap(machine.result)(s))
-    _, _, _, out = jax.lax.while_loop(lambda c: jnp.any(c[1] < n), body, (s, items, jnp.asarray(lanes), out))
-    return out
+    return lane_pool(
+        lambda row: machine.start(row[0], row[1]),
+        lambda s, row: machine.tick(s, row[1], row[2]),
+        lambda s: s.finished,
+        machine.result,
+        (qs, p_from, p_to),
+        n,
+        lanes,
+    )
 
 
 class _TrackState(eqx.Module):

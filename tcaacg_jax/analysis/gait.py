@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.poincare import DEFAULT_CONFIG, step
+from ..hybrid.poincare import DEFAULT_CONFIG, StepInfo, step
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
 from ..model.status import Status
@@ -211,6 +211,54 @@ class _Trial(NamedTuple):
     orbit: tuple | None = None
 
 
+class Walk(NamedTuple):
+    """A walk in progress (``walk_tail``): ``i`` steps taken, ``q`` the last good state, ``states``
+    the last ``keep`` states (oldest first), ``infos`` the StepInfo of the first ``keep`` steps,
+    ``status`` the last step's."""
+
+    i: jax.Array
+    q: jax.Array
+    states: jax.Array
+    infos: StepInfo
+    status: jax.Array
+
+
+def walk_start(q, params, config, keep: int) -> Walk:
+    """A walk of ``keep`` kept states from q, no step taken."""
+    info_shape = jax.eval_shape(lambda q: step(q, params, config)[1], q)
+    infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
+    q = jnp.asarray(q, jnp.float64)
+    return Walk(jnp.asarray(0), q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
+
+
+def walk_going(w: Walk, n_steps, settle_tol=None):
+    """Whether the walk takes another step: fewer than ``n_steps`` taken, the last walked, and, with
+    ``settle_tol``, not settled yet (``settled_period`` of its states is not 0)."""
+    keep = w.states.shape[0]
+    settled = jnp.asarray(False)
+    if settle_tol is not None:
+        errors = [jnp.max(jnp.abs(w.states[keep - p :] - w.states[keep - 2 * p : keep - p])) for p in PERIODS]
+        settled = (w.i >= keep) & (jnp.min(jnp.stack(errors)) <= settle_tol)
+    return (w.i < n_steps) & (w.status == Status.OK) & ~settled
+
+
+def walk_step(w: Walk, params, config) -> Walk:
+    """The walk one step on; a failed step leaves ``q`` and ``states`` where they were."""
+    keep = w.states.shape[0]
+    q_next, info, _ = step(w.q, params, config)
+    ok = info.status == Status.OK
+    infos = jax.tree_util.tree_map(
+        lambda b, x: jnp.where(w.i < keep, b.at[jnp.minimum(w.i, keep - 1)].set(x), b), w.infos, info
+    )
+    return Walk(
+        w.i + 1,
+        jnp.where(ok, q_next, w.q),
+        jnp.where(ok, jnp.roll(w.states, -1, axis=0).at[-1].set(q_next), w.states),
+        infos,
+        info.status.astype(jnp.int32),
+    )
+
+
 def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = None):
     """Up to ``n_steps`` (traced) steps from q, stopping at the first failure and, with
     ``settle_tol``, once the walk has settled (``settled_period`` of the last ``keep >= 17``
@@ -218,34 +266,12 @@ def walk_tail(q, params, n_steps, config, keep: int, settle_tol: float | None = 
     little. Returns the last ``keep`` states ``(keep, 3)`` (oldest first; the last row is the
     last good state), the StepInfo of the first ``keep`` steps (rows past the last step are
     zero) and the status (OK, or the failure's)."""
-    info_shape = jax.eval_shape(lambda q: step(q, params, config)[1], q)
-    infos = jax.tree_util.tree_map(lambda s: jnp.zeros((keep,) + s.shape, s.dtype), info_shape)
-
-    def settled(i, states):
-        if settle_tol is None:
-            return jnp.asarray(False)
-        errors = [jnp.max(jnp.abs(states[keep - p :] - states[keep - 2 * p : keep - p])) for p in PERIODS]
-        return (i >= keep) & (jnp.min(jnp.stack(errors)) <= settle_tol)
-
-    def cond(c):
-        i, _, states, _, status = c
-        return (i < n_steps) & (status == Status.OK) & ~settled(i, states)
-
-    def body(c):
-        i, q, states, infos, _ = c
-        q_next, info, _ = step(q, params, config)
-        ok = info.status == Status.OK
-        q = jnp.where(ok, q_next, q)
-        states = jnp.where(ok, jnp.roll(states, -1, axis=0).at[-1].set(q_next), states)
-        infos = jax.tree_util.tree_map(
-            lambda b, x: jnp.where(i < keep, b.at[jnp.minimum(i, keep - 1)].set(x), b), infos, info
-        )
-        return i + 1, q, states, infos, info.status.astype(jnp.int32)
-
-    q = jnp.asarray(q, jnp.float64)
-    start = (0, q, jnp.tile(q, (keep, 1)), infos, jnp.asarray(Status.OK, jnp.int32))
-    _, _, states, infos, status = jax.lax.while_loop(cond, body, start)
-    return states, infos, status
+    w = jax.lax.while_loop(
+        lambda w: walk_going(w, n_steps, settle_tol),
+        lambda w: walk_step(w, params, config),
+        walk_start(q, params, config, keep),
+    )
+    return w.states, w.infos, w.status
 
 
 def settled_period(qs: np.ndarray, tol: float) -> int:

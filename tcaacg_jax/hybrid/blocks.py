@@ -19,3 +19,45 @@ def blocks(index, size: int):
     for start in range(0, len(index), size):
         rows = index[start : start + size]
         yield rows, padded(rows, size)
+
+
+def lane_pool(start, tick, finished, result, inputs, n, lanes: int):
+    """Run one state machine per row of ``inputs`` (a pytree whose leaves share a leading axis of
+    N rows), ``lanes`` rows at a time, and return each row's ``result``; rows from ``n`` on (``n``
+    may be traced) are not run, and their results are zero.
+
+    A vmapped ``while_loop`` runs until its slowest member has finished, every lane with it. Here
+    each iteration ``tick``s every lane once, and a lane whose machine has ``finished`` writes its
+    result and takes the next row of the queue at once, so no row waits for another. The machine:
+    ``start(row) -> state``, ``tick(state, row) -> state``, ``finished(state) -> bool`` and
+    ``result(state) -> pytree``, each for one row (they are vmapped here). Jit-able; N and
+    ``lanes`` static."""
+    import jax
+    import jax.numpy as jnp
+
+    size = jax.tree_util.tree_leaves(inputs)[0].shape[0]
+    lanes = min(lanes, size)
+
+    def take(items):  # the lanes' rows; an index past the queue reads its last row (never used)
+        return jax.tree_util.tree_map(lambda a: a[jnp.minimum(items, size - 1)], inputs)
+
+    def select(mask, new, old):  # per lane
+        return jax.tree_util.tree_map(
+            lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), new, old
+        )
+
+    def body(c):
+        s, items, queued, out = c
+        s = jax.vmap(tick)(s, take(items))
+        done = jax.vmap(finished)(s) & (items < n)
+        out = jax.tree_util.tree_map(
+            lambda o, r: o.at[jnp.where(done, items, size)].set(r, mode="drop"), out, jax.vmap(result)(s)
+        )
+        items = jnp.where(done, queued + jnp.cumsum(done) - 1, items)
+        return select(done, jax.vmap(start)(take(items)), s), items, queued + jnp.sum(done), out
+
+    items = jnp.arange(lanes)
+    s = jax.vmap(start)(take(items))
+    out = jax.tree_util.tree_map(lambda a: jnp.zeros((size,) + a.shape[1:], a.dtype), jax.vmap(result)(s))
+    _, _, _, out = jax.lax.while_loop(lambda c: jnp.any(c[1] < n), body, (s, items, jnp.asarray(lanes), out))
+    return out
