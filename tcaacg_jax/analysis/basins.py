@@ -22,9 +22,9 @@ a Riemann sum of the basin's indicator (the basin need not be an interval: every
 delta counts). The paper reports ``L * [5.75, 7.35, 0.195]`` (``SCALE``), which brings the
 three coordinates to about one.
 
-Every walk is one lane of a vmapped ``lax.while_loop`` that stops a lane when it fails or
-returns; batches (``basins_batch``, ``basin_slice``) are flattened to lanes and run in fixed
-blocks of ``block`` lanes, so one compiled program serves every batch size. Units: rad and
+Every walk stops when it fails or returns; batches (``basins_batch``, ``basin_slice``) are
+flattened to a queue of walks, walked ``block`` at a time, a lane whose walk is decided taking
+the next (``hybrid.blocks.lane_pool``), so one compiled program serves every batch size. Units: rad and
 rad/s in the walker's units (SI for the spring walker).
 """
 
@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.blocks import blocks
+from ..hybrid.blocks import blocks, lane_pool
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
@@ -56,10 +56,12 @@ DEFAULT_HALF_WIDTH = (0.15, 0.025, 8.0)  # [rad/s, rad, rad/s]
 DEFAULT_N = 25
 DEFAULT_N_STEPS = 200
 DEFAULT_TOL = 1e-4  # [rad, rad/s], inf-norm distance to the orbit
-# Lanes per compiled block of walks. A block runs until its slowest walk is decided and most walks
-# return or fall within a few steps: on 8 stable gaits of the paper-grid atlas (600 walks, one
-# core, benchmarks/bench_basins.py) blocks of 16 ran 408 walks/s, of 32 320, of 64 219.
+# Walks walked at once (lanes), in queues of ``QUEUE``: a lane whose walk is decided takes the next
+# (``hybrid.blocks.lane_pool``). Most walks return or fall within a few steps; vmapped blocks ran
+# until their slowest walk was decided (on 8 stable gaits of the paper-grid atlas, 600 walks, one
+# core, benchmarks/bench_basins.py: blocks of 16 ran 408 walks/s, of 32 320, of 64 219).
 DEFAULT_BLOCK = 16
+QUEUE = 256
 
 
 class Basin(eqx.Module):
@@ -97,23 +99,33 @@ def _orbit(q_star, period, params, config):
     return states
 
 
+def _return_start(q0, n_steps):
+    """A return walk from ``q0``, no step taken: ``((steps, state, code), going)``."""
+    c = (jnp.asarray(0, jnp.int32), jnp.asarray(q0, jnp.float64), jnp.asarray(NOT_BACK, jnp.int32))
+    return c, _return_going(c, n_steps)
+
+
+def _return_going(c, n_steps):
+    i, _, code = c
+    return (code == NOT_BACK) & (i < n_steps)
+
+
+def _return_step(c, orbit, params, tol, config):
+    i, q, _ = c
+    q_next, info, _ = step(q, params, config)
+    back = jnp.min(jnp.max(jnp.abs(orbit - q_next), axis=-1)) <= tol
+    code = jnp.where(info.status != Status.OK, info.status, jnp.where(back, RETURNED, NOT_BACK))
+    return i + 1, q_next, code.astype(jnp.int32)
+
+
 def _return_walk(q0, orbit, params, n_steps, tol, config):
     """Walk from ``q0`` until it fails, returns to ``orbit`` (MAX_PERIOD, 3) within ``tol``
     (inf-norm), or has done ``n_steps`` steps: ``(code, steps)`` (module docstring)."""
-
-    def cond(c):
-        i, _, code = c
-        return (code == NOT_BACK) & (i < n_steps)
-
-    def body(c):
-        i, q, _ = c
-        q_next, info, _ = step(q, params, config)
-        back = jnp.min(jnp.max(jnp.abs(orbit - q_next), axis=-1)) <= tol
-        code = jnp.where(info.status != Status.OK, info.status, jnp.where(back, RETURNED, NOT_BACK))
-        return i + 1, q_next, code.astype(jnp.int32)
-
-    start = (jnp.asarray(0, jnp.int32), jnp.asarray(q0, jnp.float64), jnp.asarray(NOT_BACK, jnp.int32))
-    steps, _, code = jax.lax.while_loop(cond, body, start)
+    steps, _, code = jax.lax.while_loop(
+        lambda c: _return_going(c, n_steps),
+        lambda c: _return_step(c, orbit, params, tol, config),
+        _return_start(q0, n_steps)[0],
+    )
     return code, steps
 
 
@@ -153,24 +165,14 @@ def basin_lengths(
     return _basin_point(q_star, jnp.asarray(period, jnp.int32), params, deltas, n_steps, tol, config)
 
 
-def _in_blocks(fn, args, block: int, progress=None, desc: str = ""):
+def _in_blocks(fn, args, block: int):
     """``fn(*args)`` over the leading axis of the pytree ``args`` in blocks of exactly
     ``block`` rows (the last padded with copies of its first row), as numpy."""
     args = jax.tree_util.tree_map(np.asarray, args)
-    total = len(jax.tree_util.tree_leaves(args)[0])
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=total, unit="walk", desc=desc, smoothing=0.1)
     outs = []
-    for rows, padded in blocks(np.arange(total), block):
+    for rows, padded in blocks(np.arange(len(jax.tree_util.tree_leaves(args)[0])), block):
         out = fn(*jax.tree_util.tree_map(lambda x: x[padded], args))
         outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], out))
-        if bar is not None:
-            bar.update(len(rows))
-    if bar is not None:
-        bar.close()
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
 
 
@@ -182,24 +184,48 @@ def _orbits_block(q_stars, periods, params, config):
 
 @saved
 @eqx.filter_jit
-def _walks_block(starts, orbits, params, n_steps, tol, config):
-    return jax.vmap(lambda q, o, p: _return_walk(q, o, p, n_steps, tol, config))(starts, orbits, params)
+def _walks_queue(starts, orbits, params, n, n_steps, tol, config, lanes):
+    """``_return_walk`` from the first ``n`` rows, ``lanes`` at a time (``hybrid.blocks.lane_pool``:
+    a lane whose walk is decided takes the next): ``(codes, steps)``."""
+
+    def tick(state, row):
+        c, going = state
+        c = jax.tree_util.tree_map(lambda a, b: jnp.where(going, a, b), _return_step(c, row[1], row[2], tol, config), c)
+        return c, _return_going(c, n_steps)
+
+    return lane_pool(
+        lambda row: _return_start(row[0], n_steps),
+        tick,
+        lambda state: ~state[1],
+        lambda state: (state[0][2], state[0][0]),
+        (starts, orbits, params),
+        n,
+        lanes,
+    )
 
 
 def _walk_lanes(starts, point, q_stars, periods, params, n_steps, tol, config, block, progress):
     """Codes and steps of the walks from ``starts`` (lanes, 3), lane ``k`` towards the orbit of
-    point ``point[k]`` of ``(q_stars, periods, params)``: orbits first, then the lanes, each
-    stage in fixed blocks."""
+    point ``point[k]`` of ``(q_stars, periods, params)``: orbits first in fixed blocks, then the
+    walks in queues of ``QUEUE``, ``block`` at a time."""
     orbits = _in_blocks(lambda q, P, p: _orbits_block(q, P, p, config), (q_stars, periods, params), block)
     take = lambda x: np.asarray(x)[point]  # noqa: E731
-    lane_params = jax.tree_util.tree_map(take, params)
-    return _in_blocks(
-        lambda q, o, p: _walks_block(q, o, p, n_steps, tol, config),
-        (starts, orbits[point], lane_params),
-        block,
-        progress,
-        "basins",
-    )
+    inputs = (np.asarray(starts), orbits[point], jax.tree_util.tree_map(take, params))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(point), unit="walk", desc="basins", smoothing=0.1)
+    outs = []
+    for rows, padded in blocks(np.arange(len(point)), QUEUE):
+        queue = jax.tree_util.tree_map(lambda x: x[padded], inputs)
+        out = _walks_queue(*queue, jnp.asarray(len(rows)), n_steps, tol, config, block)
+        outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], out))
+        if bar is not None:
+            bar.update(len(rows))
+    if bar is not None:
+        bar.close()
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
 
 
 def basins_batch(
@@ -216,9 +242,7 @@ def basins_batch(
 ) -> Basin:
     """``basin_lengths`` at every orbit ``q_stars`` (m, 3), ``periods`` (m,), of the walkers
     ``params`` (batch shape (m,); any fields may vary). The m x 3 x n walks are one flattened
-    batch, point-major (a block holds neighbouring perturbations of one or two points, which
-    fall or return together), run in vmapped blocks of ``block`` lanes; ``progress``: a tqdm
-    bar over the walks. Returns a ``Basin`` with leading dim m, as numpy arrays."""
+    batch, point-major, walked ``block`` at a time; ``progress``: a tqdm bar over the walks. Returns a ``Basin`` with leading dim m, as numpy arrays."""
     q_stars = np.asarray(q_stars, np.float64).reshape(-1, 3)
     m = len(q_stars)
     periods = np.broadcast_to(np.asarray(periods, np.int32), (m,))
