@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.blocks import blocks
 from ..hybrid.poincare import DEFAULT_CONFIG
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
@@ -385,26 +384,19 @@ def tracked_attractors(
     results equal bit for bit (README, "Atlas throughput")."""
     qs = np.asarray(qs, np.float64)
     periods = np.asarray(periods)
-    n = len(qs)
     found, starts = None, qs.copy()
     for period in np.unique(periods):
         index = np.flatnonzero(periods == period)
-        for rows, padded in blocks(index, queue):
-            take = batches.rows(padded)
-            arrived, q_end, block = _track_batch(
-                jnp.asarray(qs[padded]),
-                jax.tree_util.tree_map(take, p_src),
-                jax.tree_util.tree_map(take, p_tgt),
-                jnp.asarray(len(rows)),  # traced: one program for every group size
-                jnp.asarray(period, jnp.int32),  # and every period
-                config,
-                lanes,
-            )
-            if found is None:
-                found = jax.tree_util.tree_map(lambda x: np.zeros((n,) + x.shape[1:], x.dtype), block)
-            batches.assign(found, rows, jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], block))
-            arrived = np.asarray(arrived)[: len(rows)]
-            starts[rows[arrived]] = np.asarray(q_end)[: len(rows)][arrived]
+        take = batches.rows(index)
+        batched = (qs[index], jax.tree_util.tree_map(take, p_src), jax.tree_util.tree_map(take, p_tgt))
+        # the period traced too: one program for every group size and period
+        arrived, q_end, block = batches.in_queues(
+            _track_batch, queue, batched, jnp.asarray(period, jnp.int32), config, lanes
+        )
+        if found is None:
+            found = jax.tree_util.tree_map(lambda x: np.zeros((len(qs),) + x.shape[1:], x.dtype), block)
+        batches.assign(found, index, block)
+        starts[index[arrived]] = q_end[arrived]
     return found, starts
 
 

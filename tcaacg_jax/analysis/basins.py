@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.blocks import blocks, lane_pool
+from ..hybrid.blocks import while_pool
 from ..hybrid.poincare import DEFAULT_CONFIG, step
 from ..hybrid.programs import saved
 from ..hybrid.solver import SolverConfig
@@ -41,6 +41,7 @@ from ..model.params import Params
 from ..model.status import Status
 from .atlas import FIELDS, dataset_statics, stable_mask
 from .attractors import MAX_PERIOD
+from .batches import in_blocks, in_queues, rows
 from .gait import walk_tail
 
 COORDS = ("theta_s_dot", "theta_n", "theta_n_dot")
@@ -99,10 +100,9 @@ def _orbit(q_star, period, params, config):
     return states
 
 
-def _return_start(q0, n_steps):
-    """A return walk from ``q0``, no step taken: ``((steps, state, code), going)``."""
-    c = (jnp.asarray(0, jnp.int32), jnp.asarray(q0, jnp.float64), jnp.asarray(NOT_BACK, jnp.int32))
-    return c, _return_going(c, n_steps)
+def _return_start(q0):
+    """A return walk from ``q0``, no step taken: ``(steps, state, code)``."""
+    return jnp.asarray(0, jnp.int32), jnp.asarray(q0, jnp.float64), jnp.asarray(NOT_BACK, jnp.int32)
 
 
 def _return_going(c, n_steps):
@@ -124,7 +124,7 @@ def _return_walk(q0, orbit, params, n_steps, tol, config):
     steps, _, code = jax.lax.while_loop(
         lambda c: _return_going(c, n_steps),
         lambda c: _return_step(c, orbit, params, tol, config),
-        _return_start(q0, n_steps)[0],
+        _return_start(q0),
     )
     return code, steps
 
@@ -165,17 +165,6 @@ def basin_lengths(
     return _basin_point(q_star, jnp.asarray(period, jnp.int32), params, deltas, n_steps, tol, config)
 
 
-def _in_blocks(fn, args, block: int):
-    """``fn(*args)`` over the leading axis of the pytree ``args`` in blocks of exactly
-    ``block`` rows (the last padded with copies of its first row), as numpy."""
-    args = jax.tree_util.tree_map(np.asarray, args)
-    outs = []
-    for rows, padded in blocks(np.arange(len(jax.tree_util.tree_leaves(args)[0])), block):
-        out = fn(*jax.tree_util.tree_map(lambda x: x[padded], args))
-        outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], out))
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
-
-
 @saved
 @eqx.filter_jit
 def _orbits_block(q_stars, periods, params, config):
@@ -187,45 +176,33 @@ def _orbits_block(q_stars, periods, params, config):
 def _walks_queue(starts, orbits, params, n, n_steps, tol, config, lanes):
     """``_return_walk`` from the first ``n`` rows, ``lanes`` at a time (``hybrid.blocks.lane_pool``:
     a lane whose walk is decided takes the next): ``(codes, steps)``."""
-
-    def tick(state, row):
-        c, going = state
-        c = jax.tree_util.tree_map(lambda a, b: jnp.where(going, a, b), _return_step(c, row[1], row[2], tol, config), c)
-        return c, _return_going(c, n_steps)
-
-    return lane_pool(
-        lambda row: _return_start(row[0], n_steps),
-        tick,
-        lambda state: ~state[1],
-        lambda state: (state[0][2], state[0][0]),
-        (starts, orbits, params),
-        n,
-        lanes,
-    )
+    return while_pool(
+        lambda row: _return_start(row[0]),
+        lambda c, row: _return_going(c, n_steps),
+        lambda c, row: _return_step(c, row[1], row[2], tol, config),
+        lambda c: (c[2], c[0]),
+        (starts, orbits, params), n, lanes,
+    )  # fmt: skip
 
 
 def _walk_lanes(starts, point, q_stars, periods, params, n_steps, tol, config, block, progress):
     """Codes and steps of the walks from ``starts`` (lanes, 3), lane ``k`` towards the orbit of
     point ``point[k]`` of ``(q_stars, periods, params)``: orbits first in fixed blocks, then the
     walks in queues of ``QUEUE``, ``block`` at a time."""
-    orbits = _in_blocks(lambda q, P, p: _orbits_block(q, P, p, config), (q_stars, periods, params), block)
-    take = lambda x: np.asarray(x)[point]  # noqa: E731
-    inputs = (np.asarray(starts), orbits[point], jax.tree_util.tree_map(take, params))
+    orbits = in_blocks(_orbits_block, block, (q_stars, periods, params), config)
+    inputs = (np.asarray(starts), orbits[point], jax.tree_util.tree_map(rows(point), params))
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(point), unit="walk", desc="basins", smoothing=0.1)
-    outs = []
-    for rows, padded in blocks(np.arange(len(point)), QUEUE):
-        queue = jax.tree_util.tree_map(lambda x: x[padded], inputs)
-        out = _walks_queue(*queue, jnp.asarray(len(rows)), n_steps, tol, config, block)
-        outs.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(rows)], out))
+    try:
+        return in_queues(
+            _walks_queue, QUEUE, inputs, n_steps, tol, config, block, progress=None if bar is None else bar.update
+        )
+    finally:
         if bar is not None:
-            bar.update(len(rows))
-    if bar is not None:
-        bar.close()
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
+            bar.close()
 
 
 def basins_batch(

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.blocks import blocks, lane_pool
+from ..hybrid.blocks import blocks, while_pool
 from ..hybrid.poincare import step
 from ..hybrid.programs import saved
 from .gait import (
@@ -66,11 +66,25 @@ def in_blocks(program, size, batched, *static):
     """``program(*block, *static)`` over the rows of the tuple ``batched`` (pytrees whose leaves
     share a leading axis) in blocks of exactly ``size`` rows (``hybrid.blocks``): one compiled
     shape for any count. Returns the outputs' rows joined, as numpy."""
+    return _over_blocks(lambda block, n: program(*block, *static), size, batched)
+
+
+def in_queues(program, size, batched, *static, progress=None):
+    """``program(*queue, n, *static)`` over the rows of ``batched`` as ``in_blocks``, in queues of
+    exactly ``size`` rows of which the first ``n`` (traced) are real and the rest padding: one
+    compiled program for any count, whose ``hybrid.blocks.lane_pool`` runs only the first ``n``.
+    ``progress(rows)``, if given, is called after each queue."""
+    return _over_blocks(lambda queue, n: program(*queue, jnp.asarray(n), *static), size, batched, progress)
+
+
+def _over_blocks(call, size, batched, progress=None):
     count = len(jax.tree_util.tree_leaves(batched)[0])
     parts = []
     for block, padded in blocks(np.arange(count), size):
-        out = program(*jax.tree_util.tree_map(rows(padded), batched), *static)
+        out = call(jax.tree_util.tree_map(rows(padded), batched), len(block))
         parts.append(jax.tree_util.tree_map(lambda x, n=len(block): np.asarray(x)[:n], out))
+        if progress is not None:
+            progress(len(block))
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
 
 
@@ -102,21 +116,11 @@ def jacobians(qs, params, config, size):
 def _walk_queue(qs, params, n_steps, settle_tol, n, config, lanes):
     """``gait.walk_tail`` from the first ``n`` rows (traced: one program for every count up to the
     queue's length), ``lanes`` at a time: ``(states, infos, status)`` of each row."""
-
-    def going(w, row):
-        return walk_going(w, row[2], row[3])
-
-    def start(row):
-        w = walk_start(row[0], row[1], config, TAIL)
-        return w, going(w, row)
-
-    def tick(state, row):
-        w, on = state
-        w = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), walk_step(w, row[1], config), w)
-        return w, going(w, row)
-
-    return lane_pool(
-        start, tick, lambda state: ~state[1], lambda state: (state[0].states, state[0].infos, state[0].status),
+    return while_pool(
+        lambda row: walk_start(row[0], row[1], config, TAIL),
+        lambda w, row: walk_going(w, row[2], row[3]),
+        lambda w, row: walk_step(w, row[1], config),
+        lambda w: (w.states, w.infos, w.status),
         (qs, params, n_steps, settle_tol), n, lanes,
     )  # fmt: skip
 
@@ -126,14 +130,8 @@ def walks(qs, params, n_steps, settle_tol, config, lanes=WALK_LANES):
     up to ``n_steps[i]`` steps, stopping at a failure or once settled to ``settle_tol[i]``
     (``NEVER_SETTLES``: never), in queues of ``WALK_QUEUE`` rows walked ``lanes`` at a time.
     Returns ``(states (n, TAIL, 3), infos (n, TAIL), status (n,))``, numpy."""
-    n_steps = np.asarray(n_steps, np.int64)
-    settle_tol = np.asarray(settle_tol, np.float64)
-    parts = []
-    for block, padded in blocks(np.arange(len(n_steps)), WALK_QUEUE):
-        batched = jax.tree_util.tree_map(rows(padded), (qs, params, n_steps, settle_tol))
-        out = _walk_queue(*batched, jnp.asarray(len(block)), config, lanes)
-        parts.append(jax.tree_util.tree_map(lambda x, n=len(block): np.asarray(x)[:n], out))
-    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *parts)
+    batched = (qs, params, np.asarray(n_steps, np.int64), np.asarray(settle_tol, np.float64))
+    return in_queues(_walk_queue, WALK_QUEUE, batched, config, lanes)
 
 
 @saved

@@ -2,6 +2,8 @@
 
 A vmapped program compiles once per input shape. Batches are therefore cut into blocks of
 exactly ``size`` rows, the last made up with copies of its first row, whose results are dropped.
+Within a block, ``lane_pool`` runs one state machine per row a few lanes at a time, refilling a
+lane as soon as its row has finished.
 """
 
 import numpy as np
@@ -61,3 +63,23 @@ def lane_pool(start, tick, finished, result, inputs, n, lanes: int):
     out = jax.tree_util.tree_map(lambda a: jnp.zeros((size,) + a.shape[1:], a.dtype), jax.vmap(result)(s))
     _, _, _, out = jax.lax.while_loop(lambda c: jnp.any(c[1] < n), body, (s, items, jnp.asarray(lanes), out))
     return out
+
+
+def while_pool(start, going, step, result, inputs, n, lanes: int):
+    """``jax.lax.while_loop(going, step, start(row))`` per row of ``inputs``, ``lanes`` rows at a
+    time (``lane_pool``), returning each row's ``result``: ``start(row) -> c``, ``going(c, row) ->
+    bool``, ``step(c, row) -> c``, ``result(c) -> pytree``, each for one row. A lane keeps its ``c``
+    once it stops going (so the other lanes' ticks leave it as it was) until it is refilled."""
+    import jax
+    import jax.numpy as jnp
+
+    def first(row):
+        c = start(row)
+        return c, going(c, row)
+
+    def tick(state, row):
+        c, on = state
+        c = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), step(c, row), c)
+        return c, going(c, row)
+
+    return lane_pool(first, tick, lambda state: ~state[1], lambda state: result(state[0]), inputs, n, lanes)
