@@ -12,6 +12,7 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -66,7 +67,7 @@ def main():
         steps = basin.steps.sum()
         print(f"{block:6d} {first:15.1f} {walks / seconds:9.1f} {steps / seconds:12.0f} {steps / walks:11.2f}")
 
-    path = args.fig or str(ROOT / "benchmarks" / "bench_basins_fig5.png")
+    path = args.fig or os.path.join(tempfile.mkdtemp(prefix="bench_basins_"), "fig5_basins.png")
     points = {k: v[:2] for k, v in paper_points(ds).items()} if ds["status"].dims == ("r0", "trig") else None
     t = time.perf_counter()
     out = atlas_basins(ds, stride=args.stride, n=args.n, progress=True)

@@ -9,7 +9,7 @@ takes off in its second step, so the coarse search of ``grid^3`` starts runs). E
 gets a fresh cache folder: the first run is cold (trace, lower, compile), the next ones warm.
 What limits the warm figure with saved programs: importing JAX and the package (~1.0 s,
 ``python -X importtime``) and XLA deserialising the compiled code of the programs, for the first
-command the walk and Newton (1.2-1.4 s, ``cProfile``; README "Start-up of one command").
+command the walk and Newton (1.2-1.4 s, ``cProfile``; docs/performance.md, "Start-up of one command").
 """
 
 import argparse

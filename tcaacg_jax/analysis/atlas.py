@@ -60,7 +60,7 @@ MIN_SHARE = 8
 # in a period-doubling cascade is narrower than a cell of the paper's grid, and each Newton
 # iteration of its tracking costs 8 steps of the map with their Jacobians. On that grid the 64
 # period-8 orbits tracked arrived stable at none of their neighbours, in 14 % of the atlas's time,
-# and the walks found all 28 of its period-8 gaits (README, "Atlas throughput").
+# and the walks found all 28 of its period-8 gaits (docs/performance.md, "Atlas throughput").
 UNTRACKED_PERIOD = 8
 OUTPUTS = (
     "status",
@@ -473,7 +473,7 @@ def atlas(
             # A bridging wave: every point no wave reached walks from the nearest solved point's
             # orbit; the waves then go on from what it solved (regions cut off by a band without
             # gaits). Tracking those orbits across the band failed at every one of the paper
-            # grid's 4,428 such points and took 42 % of its atlas (README, "Atlas throughput").
+            # grid's 4,428 such points and took 42 % of its atlas (docs/performance.md, "Atlas throughput").
             targets, kind = untried, "bridge"
             sources = solved[_nearest(coordinates(untried), coordinates(solved))]
         elif len(untried):

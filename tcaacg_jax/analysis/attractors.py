@@ -381,7 +381,7 @@ def tracked_attractors(
     to ``queue`` rows and the period traced, so one program serves every group size and period).
     8 lanes, not 16: most queues of a wave hold few orbits (on the paper's 161 x 91 grid 16 lanes
     were 55 % busy, 14 % for period 8), and the paper-grid atlas tracked in 0.73x the time, its
-    results equal bit for bit (README, "Atlas throughput")."""
+    results equal bit for bit (docs/performance.md, "Atlas throughput")."""
     qs = np.asarray(qs, np.float64)
     periods = np.asarray(periods)
     found, starts = None, qs.copy()

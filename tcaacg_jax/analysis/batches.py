@@ -43,7 +43,7 @@ TAIL = 2 * PERIODS[-1] + 1  # states a walk keeps: the last 2 x 8 + 1 decide its
 # a lane whose walk has ended (a fall, its steps done, settled) takes the next walk of the queue.
 # Vmapped blocks of walks ran until the block's longest walk ended, every lane with it (in a
 # 41 x 23 atlas 13 % of the lane-steps of blocks of 64 were of walks still walking), so they were
-# cut to blocks of 16, whose steps cost 1.27x those of 64 per walker (README "Atlas throughput").
+# cut to blocks of 16, whose steps cost 1.27x those of 64 per walker (docs/performance.md, "Atlas throughput").
 WALK_LANES = 16
 WALK_QUEUE = 128
 NEVER_SETTLES = -np.inf  # the settling tolerance of a walk that walks all its steps

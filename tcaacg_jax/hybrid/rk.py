@@ -74,7 +74,7 @@ class Dopri8(diffrax.AbstractAdaptiveSolver):
         h = terms.contr(t0, t1)
         # One jitted function for the 13 evaluations, so that they share one trace and JAX's
         # transformations (jvp, vmap, and the repeated passes of their loop rules) handle it
-        # once: tracing the step with its Jacobian took 0.75x the time (README, "Atlas throughput").
+        # once: tracing the step with its Jacobian took 0.75x the time (docs/performance.md, "Atlas throughput").
         vf = jax.jit(lambda t, y, args: terms.vf(t, y, args))
         ks = [terms.prod(f, h)]
         for c_i, a_i in zip(_TABLEAU.c, _TABLEAU.a_lower):
