@@ -166,17 +166,20 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     ev_arm = _event(lambda t, y: y[TN])
     ev_strike = _event(lambda t, y: (l + y[R]) * math.cos(y[TS]) - l * math.cos(y[TN]))
 
-    def push_fn(ths, thds):
+    def force_margin(ths, thds):
+        """(F_p - F_i) / (m_b g): > 0 when the spring force beats the leg load."""
         Fp = k * r0 + m_b * l * thds * thds
         Fi = m_b * g * math.cos(ths + gam)
-        return min(ths + trig, (Fp - Fi) / (m_b * g))
+        return (Fp - Fi) / (m_b * g)
 
-    ev_pushoff = _event(lambda t, y: -push_fn(y[TS], y[TSD]))
+    # Before the trigger only the trigger is an event (pushoff there if F_p > F_i), after it
+    # only F_p overtaking F_i: the pushoff starts at the first instant both hold, however soon
+    # after the trigger F_p falls below F_i again.
+    ev_trigger = _event(lambda t, y: -(y[TS] + trig))
+    ev_pushoff = _event(lambda t, y: -force_margin(y[TS], y[TSD]))
 
     def push_condition(ths, thds):
-        Fp = k * r0 + m_b * l * thds * thds
-        Fi = m_b * g * math.cos(ths + gam)
-        return (ths + trig > 0.0) and (Fp > Fi)
+        return (ths + trig > 0.0) and force_margin(ths, thds) > 0.0
 
     def make_zero_start_guard(idx, t_on):
         # r-type guard; positive (inactive) before t_on.
@@ -209,6 +212,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
     armed = th_n0 <= 0.0
     phase = "SS"
     new_ss = True  # at liftoff, and after every stop
+    enabled = False  # the trigger has enabled the spring
     strike = None
 
     for _ in range(_MAX_SEGMENTS):
@@ -217,6 +221,7 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
         if phase == "SS":
             if new_ss:
                 new_ss = False
+                enabled = enabled or y[TS] + trig > 0.0
                 if y[TSD] <= 0.0:
                     return fail("fall_back")
                 if g * math.cos(y[TS] + gam) - l * y[TSD] ** 2 <= 0.0:
@@ -227,8 +232,8 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
             names = ["fall_back", "flight", "no_strike"]
             events = [ev_fall_back, ev_flight_ss, ev_no_strike]
             if push_allowed:
-                names.append("pushoff")
-                events.append(ev_pushoff)
+                names.append("pushoff" if enabled else "trigger")
+                events.append(ev_pushoff if enabled else ev_trigger)
             names.append("strike" if armed else "arm")
             events.append(ev_strike if armed else ev_arm)
             i, te, ye = integrate(rhs_ss, t, y, events)
@@ -257,6 +262,11 @@ def reference_step(q, p: dict, rtol=1e-12, atol=1e-12) -> dict:
             return fail(name)
         if name == "arm":
             armed = True
+            continue
+        if name == "trigger":
+            enabled = True
+            if force_margin(y[TS], y[TSD]) > 0.0:  # only the force: the trigger is at its root
+                phase, ssp_guard_on, ssp_t0 = start_ssp(y, t)
             continue
         if name == "pushoff":
             phase, ssp_guard_on, ssp_t0 = start_ssp(y, t)

@@ -80,6 +80,28 @@ def test_post_collision_pushoff_velocity_is_eq3(p2):
     assert float(hit.dr) == pytest.approx(float(expected), rel=1e-12)
 
 
+def test_pushoff_at_a_trigger_just_before_f_p_falls_below_f_i_is_not_missed():
+    # At r0 0.091 m, trig 0.17 rad, F_p > F_i from liftoff until 0.133 s and the trigger enables
+    # the spring at 0.107 s, so pushoff starts at the trigger (docs/model.md, "Phases" 2): a
+    # brief extension, back to the stop (5.6e-6 J lost). The pushoff guard alone is negative
+    # only on that 26 ms window, which one solver step can span; states 1e-6 apart then pushed
+    # at the trigger or only at 0.58 s, the map jumping by 6e-6 rad/s between them, and both
+    # sides held a stable fixed point (these two, 2.0e-4 apart). The trigger is now watched.
+    p = tc.Params(k=100.0, r0=0.091, trig=0.17)
+    a, b = np.array([1.04208923, 0.48699451, 0.69528387]), np.array([1.04188541, 0.4870235, 0.69509237])
+    residuals = []
+    for t in np.linspace(0.0, 1.0, 9):
+        q = a + t * (b - a)
+        q_next, info = tc.poincare_map(jnp.asarray(q), p)
+        assert int(info.status) == tc.Status.OK
+        assert 0.1070 < float(info.pushoff_time) < 0.1072 and float(info.stop_loss) > 5e-6
+        residuals.append(np.asarray(q_next) - q)
+    # One smooth branch: no jump in G(q) - q along the segment (second differences ~1e-8 here;
+    # the jump was 6e-6).
+    residuals = np.array(residuals)
+    np.testing.assert_allclose(np.diff(residuals, 2, axis=0), 0.0, atol=1e-7)
+
+
 def test_simplest_walking_model_matches_garcia_1998(garcia_gait):
     # r0 = 0: liftoff is heel strike; Garcia's stance angle is -theta_s = theta_n, his rate -theta_s'.
     q = np.asarray(garcia_gait.q)

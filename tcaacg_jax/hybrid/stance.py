@@ -11,10 +11,14 @@ the active guards (``guards.py``); the guard that is zero says what happened:
                  below ground); scuffing: the foot cleared the ground, armed;
                  armed: heel strike, single support ends
     pushoff   -> SSP starts       stop   -> spring back at r = 0, 1/2 m_b r'^2 lost, SS again
+    trigger   -> the spring is enabled (-theta_s < trig), latched; SSP starts there if F_p > F_i
 
 At the start of every segment the failure guards and the pushoff condition are tested, so a
 walker whose spring is enabled while F_p > F_i already holds starts pushing at once (docs/model.md,
-"Phases" 2). Members that have finished integrate over an empty interval (t1 = t0).
+"Phases" 2). The trigger is an event of its own because the pushoff guard, the later of the two
+conditions, is negative only while both hold: where F_p falls below F_i within a solver step of
+the trigger, a step could span that window and miss the pushoff (docs/model.md, "Pushoff start").
+Members that have finished integrate over an empty interval (t1 = t0).
 """
 
 from typing import NamedTuple
@@ -28,7 +32,8 @@ from ..model.geometry import swing_foot_height
 from ..model.single_support import single_support_field
 from ..model.status import Status
 
-FALL, LOAD, SWING, PUSH, STOP = range(5)
+FALL, LOAD, SWING, PUSH, STOP, TRIGGER = range(6)
+UNWATCHED, WATCHED, ENABLED = range(3)  # the trigger: not yet (its guard off, on), spring enabled
 _INACTIVE = 1e6  # value of a guard that cannot fire in the current mode
 
 
@@ -42,6 +47,7 @@ class Stance(NamedTuple):
     done: jax.Array  # bool: struck or failed
     status: jax.Array  # int Status (OK while running or struck)
     extended: jax.Array  # bool: SSP happened during this stance
+    enabled: jax.Array  # bool: the trigger has enabled the spring (latched)
     pushoff_time: jax.Array  # time SSP first began [s] (0 until it does)
     stop_loss: jax.Array  # energy lost at the spring's compressed stop [J]
     n_steps: jax.Array  # solver steps taken
@@ -61,10 +67,19 @@ def pushoff_possible(p):
     return (p.r0 > 0) if p.mode == "spring" else jnp.asarray(False)
 
 
-def stance_guards(y, p, extending, swing):
-    """All single-support guards ``[fall, load, swing, pushoff, stop]``; inactive ones large."""
+def stance_guards(y, p, extending, swing, trigger_mode):
+    """All single-support guards ``[fall, load, swing, pushoff, stop, trigger]``; inactive ones
+    large. ``trigger_mode`` is ``ENABLED`` once the trigger has enabled the spring (latched), then
+    the pushoff guard is the force condition alone; before, it is the later of the two
+    conditions, and the trigger guard is active only in a segment that started with F_p > F_i
+    (``WATCHED``): there F_p can fall below F_i again within a solver step of the trigger, and a
+    step spanning that window would miss the pushoff (module docstring). At a trigger instant
+    where F_p > F_i the two guards are equal and the pushoff (the lower index) is what happened."""
     inactive = jnp.asarray(_INACTIVE)
-    push = jnp.where(extending | ~pushoff_possible(p), inactive, guards.pushoff_guard(y, p))
+    possible = ~extending & pushoff_possible(p)
+    enable, force = guards.pushoff_conditions(y, p)
+    push = jnp.where(possible, jnp.where(trigger_mode == ENABLED, force, guards.pushoff_guard(y, p)), inactive)
+    trigger = jnp.where(possible & (trigger_mode == WATCHED), enable, inactive)
     stop = jnp.where(extending, guards.compressed_stop_guard(y[2], p), inactive)
     return jnp.stack(
         [
@@ -73,13 +88,20 @@ def stance_guards(y, p, extending, swing):
             guards.swing_guard(y, p, swing),
             push,
             stop,
+            trigger,
         ]
     )
 
 
 def _first_event(t, y, args):
-    p, extending, swing = args
-    return jnp.min(stance_guards(y, p, extending, swing))
+    p, extending, swing, trigger_mode = args
+    return jnp.min(stance_guards(y, p, extending, swing, trigger_mode))
+
+
+def _trigger_mode(enabled, force):
+    """The trigger's mode for a segment starting with ``enabled`` and the force condition
+    ``force`` (<= 0: F_p > F_i)."""
+    return jnp.where(enabled, ENABLED, jnp.where(force <= 0, WATCHED, UNWATCHED)).astype(jnp.int32)
 
 
 def _armed(y, p):
@@ -97,7 +119,10 @@ def _segment(p, config, t_max):
         return s, Segment(t0=s.t, t1=s.t, y0=s.y, extending=s.extending)
 
     def integrate(s: Stance):
-        g0 = stance_guards(s.y, p, s.extending, s.swing)
+        enable, force = guards.pushoff_conditions(s.y, p)
+        enabled = s.enabled | (enable <= 0)
+        trigger_mode = _trigger_mode(enabled, force)
+        g0 = stance_guards(s.y, p, s.extending, s.swing, trigger_mode)
         fell, flew = g0[FALL] <= 0, g0[LOAD] <= 0
         failed_now = ~s.done & (fell | flew)
         status = jnp.where(failed_now, jnp.where(fell, Status.FALL_BACK, Status.FLIGHT), s.status).astype(jnp.int32)
@@ -107,7 +132,7 @@ def _segment(p, config, t_max):
         pushoff_time = jnp.where(push_now & ~s.extended, s.t, s.pushoff_time)
         swing = jnp.where(running & (s.swing == guards.UNARMED) & (g0[SWING] <= 0), _armed(s.y, p), s.swing)
 
-        args = (p, extending, swing)
+        args = (p, extending, swing, trigger_mode)
         dtmax = jnp.where(extending, config.spring_dtmax(p), t_max)
         sol = config.solve(single_support_field, s.t, jnp.where(running, t_max, s.t), s.y, args, _first_event, dtmax)
         t_end, y_end = sol.ts[-1], sol.ys[-1]
@@ -118,12 +143,13 @@ def _segment(p, config, t_max):
         y_end = jnp.where(running & finite, y_end, s.y)
         t_end = jnp.where(running & finite, t_end, s.t)
 
-        which = jnp.argmin(stance_guards(y_end, p, extending, swing))
+        which = jnp.argmin(stance_guards(y_end, p, extending, swing, trigger_mode))
         on = happened & finite
         swung = on & (which == SWING)
         struck = swung & (swing == guards.ARMED)
         pushed = on & (which == PUSH)
         stopped = on & (which == STOP)
+        triggered = on & (which == TRIGGER)
         status = jnp.select(
             [running & ~finite, solver_failed, timed_out, on & (which == FALL), on & (which == LOAD)],
             [Status.NONFINITE, Status.SOLVER, Status.NO_STRIKE, Status.FALL_BACK, Status.FLIGHT],
@@ -141,6 +167,7 @@ def _segment(p, config, t_max):
             done=s.done | failed_now | (running & (status != Status.OK)) | struck,
             status=status,
             extended=s.extended | push_now | pushed,
+            enabled=enabled | triggered,
             pushoff_time=jnp.where(pushed & ~(s.extended | push_now), t_end, pushoff_time),
             stop_loss=stop_loss,
             n_steps=s.n_steps + jnp.asarray(sol.stats["num_steps"], jnp.int32),
@@ -162,6 +189,7 @@ def stance_start_state(y0, done) -> Stance:
         done=done,
         status=jnp.asarray(Status.OK, jnp.int32),
         extended=jnp.asarray(False),
+        enabled=jnp.asarray(False),
         pushoff_time=zero,
         stop_loss=zero,
         n_steps=jnp.asarray(0, jnp.int32),
