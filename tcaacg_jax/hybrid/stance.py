@@ -17,7 +17,7 @@ At the start of every segment the failure guards and the pushoff condition are t
 walker whose spring is enabled while F_p > F_i already holds starts pushing at once (docs/model.md,
 "Phases" 2). The trigger is an event of its own because the pushoff guard, the later of the two
 conditions, is negative only while both hold: where F_p falls below F_i within a solver step of
-the trigger, a step could span that window and miss the pushoff (docs/model.md, "Pushoff start").
+the trigger, a step could span that window and miss the pushoff (docs/model.md, "The pushoff event").
 Members that have finished integrate over an empty interval (t1 = t0).
 """
 
