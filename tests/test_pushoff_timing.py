@@ -111,13 +111,15 @@ def test_post_pushoff_needs_a_pulling_front_leg():
 
 def test_pre_is_the_default_and_unchanged():
     """The default timing is ``pre``, and the map gives what it gave before timings existed (the
-    numbers below from commit 970c526: one step from a start near the E = 0.605 J gait)."""
+    numbers below from commit 970c526: one step from a start near the E = 0.605 J gait). Equal
+    bit for bit until the model's sines and cosines became polynomials (``model/sincos.py``), which
+    round differently in the last place: now to the solver's accuracy."""
     assert tc.Params(mode="impulsive").pushoff_timing == "pre"
     q_next, info = tc.poincare_map(jnp.asarray(STARTS["pre"]), _impulsive("pre"))
-    assert np.asarray(q_next).tolist() == [1.8813681820514871, 0.5284482592461455, 0.9248374440647894]
-    assert float(info.impact_loss) == 0.5996966043236374
-    assert float(info.speed) == 1.1699519956019016
-    assert float(info.mcot) == 0.06115877832625759
+    np.testing.assert_allclose(q_next, [1.8813681820514871, 0.5284482592461455, 0.9248374440647894], rtol=1e-10)
+    assert float(info.impact_loss) == pytest.approx(0.5996966043236374, rel=1e-10)
+    assert float(info.speed) == pytest.approx(1.1699519956019016, rel=1e-10)
+    assert float(info.mcot) == pytest.approx(0.06115877832625759, rel=1e-10)
     # And the collision of pre is the impulse along the trailing leg, then the inelastic strike.
     y = _strike(0.3, 1.2)
     p = _impulsive("pre", 0.4)

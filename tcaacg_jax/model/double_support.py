@@ -12,6 +12,7 @@ extension ``r = |w| - l``, direction ``u_r = w / |w|``, spring force ``F = k (r0
 import jax.numpy as jnp
 
 from .geometry import u, u_perp
+from .sincos import cos, sin
 from .spring import spring_force
 
 
@@ -29,7 +30,7 @@ def front_leg_load(z, d, p):
     """Axial load N_f of the rigid front leg on the hip [N]; must stay >= 0."""
     phi, dphi = z[0], z[1]
     _, r, _, u_r = rear_leg(z, d, p)
-    return p.m_b * (p.g * jnp.cos(phi + p.slope) - p.l * dphi**2) - spring_force(r, p) * (u_r @ u(phi))
+    return p.m_b * (p.g * cos(phi + p.slope) - p.l * dphi**2) - spring_force(r, p) * (u_r @ u(phi))
 
 
 def double_support_field(t, z, args):
@@ -38,5 +39,5 @@ def double_support_field(t, z, args):
     p, d = args
     phi, dphi = z[0], z[1]
     _, r, _, u_r = rear_leg(z, d, p)
-    ddphi = (p.g * jnp.sin(phi + p.slope) + spring_force(r, p) / p.m_b * (u_r @ u_perp(phi))) / p.l
+    ddphi = (p.g * sin(phi + p.slope) + spring_force(r, p) / p.m_b * (u_r @ u_perp(phi))) / p.l
     return jnp.stack([dphi, ddphi])

@@ -8,15 +8,19 @@ du/dtheta = (cos theta, -sin theta)``. Single-support state (shape ``(6,)``):
 
 import jax.numpy as jnp
 
+from .sincos import sin_cos
+
 
 def u(theta):
     """Unit vector along a leg at angle theta, toe -> hip. Shape ``(..., 2)``."""
-    return jnp.stack([jnp.sin(theta), jnp.cos(theta)], axis=-1)
+    sin, cos = sin_cos(theta)
+    return jnp.stack([sin, cos], axis=-1)
 
 
 def u_perp(theta):
     """``du/dtheta = (cos theta, -sin theta)``: the direction of increasing theta."""
-    return jnp.stack([jnp.cos(theta), -jnp.sin(theta)], axis=-1)
+    sin, cos = sin_cos(theta)
+    return jnp.stack([cos, -sin], axis=-1)
 
 
 def hip_velocity(y, l):
@@ -27,9 +31,11 @@ def hip_velocity(y, l):
 
 def swing_foot_height(y, l):
     """Height of the swing foot above the ground, ``L cos theta_s - l cos theta_n`` [m]."""
-    return (l + y[2]) * jnp.cos(y[0]) - l * jnp.cos(y[4])
+    _, (cos_s, cos_n) = sin_cos(jnp.stack([y[0], y[4]]))
+    return (l + y[2]) * cos_s - l * cos_n
 
 
 def step_length(y, l):
     """Toe-to-toe distance at heel strike, ``d = L sin theta_s - l sin theta_n`` [m]."""
-    return (l + y[2]) * jnp.sin(y[0]) - l * jnp.sin(y[4])
+    (sin_s, sin_n), _ = sin_cos(jnp.stack([y[0], y[4]]))
+    return (l + y[2]) * sin_s - l * sin_n

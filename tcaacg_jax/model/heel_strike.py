@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from .geometry import hip_velocity, step_length, u, u_perp
+from .sincos import sin
 
 # |v- . u_f| / |v-| below which the hip is not approaching the front toe: with the legs together
 # v- is perpendicular to u_f, and the event location leaves them ~1e-12 rad apart.
@@ -54,7 +55,7 @@ class Collision(NamedTuple):
 
 def post_collision_spring_rate(l, dtheta_s, alpha):
     """The paper's eq. (3): ``r'+ = (l/2) theta_s'- sin(2 alpha)`` for a rigid rear leg."""
-    return 0.5 * l * dtheta_s * jnp.sin(2.0 * alpha)
+    return 0.5 * l * dtheta_s * sin(2.0 * alpha)
 
 
 def impulsive_pushoff(v, theta_s, p):

@@ -18,12 +18,18 @@ pushes with N along u(theta_s):  ``theta_n'' = N / (m_b b) sin(theta_s - theta_n
 
 import jax.numpy as jnp
 
+from .sincos import cos, sin_cos
 from .spring import spring_force
+
+
+def _rigid_load(cos_stance, dtheta_s, p):
+    """``m_b (g cos(theta_s + gamma) - l theta_s'^2)`` [N] from ``cos(theta_s + gamma)``."""
+    return p.m_b * (p.g * cos_stance - p.l * dtheta_s**2)
 
 
 def rigid_stance_load(y, p):
     """Axial load of the latched (rigid) stance leg on the hip [N]."""
-    return p.m_b * (p.g * jnp.cos(y[0] + p.slope) - p.l * y[1] ** 2)
+    return _rigid_load(cos(y[0] + p.slope), y[1], p)
 
 
 def stance_load(y, p, extending):
@@ -36,9 +42,11 @@ def single_support_field(t, y, args):
     del t
     p, extending = args[0], args[1]
     theta_s, dtheta_s, r, dr, theta_n, dtheta_n = y
-    load = stance_load(y, p, extending)
+    # Both angles in one reduction: half the operations for XLA to compile (sincos.py).
+    (sin_stance, sin_between), (cos_stance, _) = sin_cos(jnp.stack([theta_s + p.slope, theta_s - theta_n]))
+    load = jnp.where(extending, spring_force(r, p), _rigid_load(cos_stance, dtheta_s, p))
     length = p.l + r
-    ddr = jnp.where(extending, load / p.m_b + length * dtheta_s**2 - p.g * jnp.cos(theta_s + p.slope), 0.0)
-    ddtheta_s = (p.g * jnp.sin(theta_s + p.slope) - 2.0 * dr * dtheta_s) / length
-    ddtheta_n = load / (p.m_b * p.b) * jnp.sin(theta_s - theta_n)
+    ddr = jnp.where(extending, load / p.m_b + length * dtheta_s**2 - p.g * cos_stance, 0.0)
+    ddtheta_s = (p.g * sin_stance - 2.0 * dr * dtheta_s) / length
+    ddtheta_n = load / (p.m_b * p.b) * sin_between
     return jnp.stack([dtheta_s, ddtheta_s, dr, ddr, dtheta_n, ddtheta_n])

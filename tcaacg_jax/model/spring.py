@@ -4,7 +4,7 @@ The spring is enabled once ``-theta_s < trig``; pushoff starts when, enabled, th
 force beats the impeding one, ``F_p > F_i`` (then ``r'' > 0`` at ``r = 0``).
 """
 
-import jax.numpy as jnp
+from .sincos import cos
 
 
 def spring_force(r, p):
@@ -20,4 +20,4 @@ def propulsive_force(y, p):
 
 def impeding_force(y, p):
     """``F_i = m_b g cos(theta_s + gamma)`` [N]: the radial part of gravity."""
-    return p.m_b * p.g * jnp.cos(y[0] + p.slope)
+    return p.m_b * p.g * cos(y[0] + p.slope)
