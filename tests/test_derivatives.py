@@ -10,7 +10,13 @@ import tcaacg_jax as tc
 
 # Tight tolerances so that finite differences resolve 1e-6 relative.
 FORWARD = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
-REVERSE = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14, adjoint="reverse")
+# Forward and reverse mode differentiate two programs that XLA compiles apart, whose rounding
+# differs, so their solves can take different step sequences (at p2's gait the primal inside the
+# forward-mode program differs from the plain map's by 1.3e-11), and the Jacobians differ by the
+# map's sensitivity to the step sequence: at FORWARD's rtol 1e-13, 5.1e-9 here, and 1.4e-8 when XLA
+# compiles the same code at LLVM optimisation level 1, more than the 1e-8 checked. At 1e-14, 2.5e-9.
+FORWARD_1E14 = tc.SolverConfig(rtol=1e-14, atol=1e-15, event_tol=1e-14)
+REVERSE_1E14 = tc.SolverConfig(rtol=1e-14, atol=1e-15, event_tol=1e-14, adjoint="reverse")
 
 
 def central_difference(f, x, h=1e-4):
@@ -76,8 +82,8 @@ def test_forward_jacobian_matches_finite_differences(walking_points):
 # reverse mode: test_sensitivity.py::test_random_walkers_give_finite_metrics_and_gradients_and_a_flag
 def test_reverse_jacobian_matches_forward(walking_points):
     q, p = walking_points[0]
-    jac_fwd = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD)[0])(q)
-    jac_rev = jax.jacrev(lambda q: tc.poincare_map(q, p, REVERSE)[0])(q)
+    jac_fwd = jax.jacfwd(lambda q: tc.poincare_map(q, p, FORWARD_1E14)[0])(q)
+    jac_rev = jax.jacrev(lambda q: tc.poincare_map(q, p, REVERSE_1E14)[0])(q)
     np.testing.assert_allclose(np.asarray(jac_rev), np.asarray(jac_fwd), rtol=0, atol=1e-8)
 
 

@@ -131,6 +131,10 @@ def test_pre_is_the_default_and_unchanged():
 
 
 ENERGIES = (0.605, 0.3, 0.45, 0.8, 1.0)  # 0.605 first: the others start from its gait
+# Newton's tolerance for these gaits. At fixed_point's default (1e-9) it stops at residuals up to
+# 3e-10, and at a gait the impact loss differs from E by ~4x the residual (the hip energy of G(q)
+# against q's): up to 9e-10, against the 1e-9 checked. The map's own floor is ~1e-11-1e-10.
+GAIT_TOL = 3e-11
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +145,9 @@ def gaits():
         out[timing] = {}
         for energy in ENERGIES:
             q = jnp.asarray(start) if energy == 0.605 else out[timing][0.605].q
-            fp = fixed_point(q, _impulsive(timing, energy))  # one compile per timing
-            assert bool(fp.converged) and float(fp.max_abs_eig) < 1, (timing, energy)
+            fp = fixed_point(q, _impulsive(timing, energy), tol=GAIT_TOL)  # one compile per timing
+            # Newton stops at the floor where 3e-11 is out of reach (simultaneous at E = 0.3).
+            assert float(fp.residual) < 1e-9 and float(fp.max_abs_eig) < 1, (timing, energy)
             out[timing][energy] = fp
     return out
 

@@ -21,10 +21,17 @@ from hypothesis import strategies as st
 import tcaacg_jax as tc
 from tcaacg_jax.analysis.sensitivity import Smoothness, gait_fixed_point, gait_metrics
 
-# Tight tolerances so that finite differences of re-solved fixed points resolve 1e-6 relative.
+# Tight tolerances for the derivatives. At rtol 1e-13 the map itself is rounding noise at ~1e-11
+# (Newton's residual floors at 2e-12-1.5e-11 from one start to the next), so Newton stops at 1e-10.
 TIGHT = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
 TIGHT_REVERSE = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14, adjoint="reverse")
-NEWTON_TOL = 1e-11
+NEWTON_TOL = 1e-10
+# The finite differences' fixed points, a decade tighter again: at TIGHT the differences carried
+# that noise divided by the step, up to 1.1e-6 relative in d speed / d trig at p2 (h 1e-4 or 8e-4
+# against 2e-4 moved it from -8e-7 to +1e-6), twice the tolerance they check. Here the largest
+# is 5e-8 for speed and mCoT and 1.2e-5 for the rest (d lambda_max / dk, the post-collision gait).
+FD_CONFIG = tc.SolverConfig(rtol=1e-14, atol=1e-15, event_tol=1e-14)
+FD_NEWTON_TOL = 1e-13  # below the floor: Newton runs until no step helps
 
 # Derivatives with respect to theta = (trig [rad], r0 [m], k [N/m]).
 STEPS = np.array([2e-4, 2e-5, 2e-2])  # finite-difference steps, ~2e-4 relative
@@ -44,14 +51,14 @@ def params_at(theta):
     return tc.Params(trig=theta[0], r0=theta[1], k=theta[2])
 
 
-def metrics(theta, guess, config=TIGHT, **thresholds):
-    return gait_metrics(params_at(theta), guess, 1, config, tol=NEWTON_TOL, **thresholds)
+def metrics(theta, guess, config=TIGHT, tol=NEWTON_TOL, **thresholds):
+    return gait_metrics(params_at(theta), guess, 1, config, tol=tol, **thresholds)
 
 
-def quantities(theta, guess, config=TIGHT):
+def quantities(theta, guess, config=TIGHT, tol=NEWTON_TOL):
     """The differentiated quantities ``[speed, mcot, max_abs_eig, step_time, q...]`` (7,),
     with the metrics as aux."""
-    m = metrics(theta, guess, config)
+    m = metrics(theta, guess, config, tol)
     return jnp.concatenate([jnp.stack([getattr(m, r) for r in ROWS]), m.q]), m
 
 
@@ -72,19 +79,20 @@ def solved():
 @pytest.fixture(scope="module")
 def finite_differences(solved):
     """Fourth-order central differences of ``quantities`` (points, 7, 3), each evaluation a
-    fresh Newton solve (tol 1e-11) from the unperturbed fixed point."""
+    fresh Newton solve at ``FD_CONFIG`` from the unperturbed fixed point."""
     fds = []
     for theta, q in solved:
         cols = []
         for j, h in enumerate(STEPS):
-            f = [quantities(theta.at[j].add(s * h), q)[0] for s in (2, 1, -1, -2)]
+            f = [quantities(theta.at[j].add(s * h), q, FD_CONFIG, FD_NEWTON_TOL)[0] for s in (2, 1, -1, -2)]
             cols.append((-f[0] + 8 * f[1] - 8 * f[2] + f[3]) / (12 * h))
         fds.append(np.stack(cols, axis=1))
     return np.stack(fds)
 
 
-# The README's claims: speed and mCoT to 5e-7 relative, the rest to 5e-5 (the largest seen, 3.9e-5, is
-# d lambda_max / dk at p2); reverse = forward to 1e-13.
+# The README's claims: speed and mCoT to 5e-7 relative, the rest to 5e-5 (the largest seen against
+# FD_CONFIG's differences, 1.2e-5, is d lambda_max / dk at the post-collision gait); reverse =
+# forward to 1e-13.
 SPEED_MCOT_RTOL, OTHERS_RTOL, REVERSE_RTOL = 5e-7, 5e-5, 1e-13
 
 

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 from .double_support import rear_leg
 from .geometry import u_perp
 from .params import namespace
+from .sincos import cos
 
 
 def liftoff_state(z, d, p):
@@ -32,7 +33,7 @@ def min_swing_angle(p):
 def stance_start(q, p):
     """Single-support start ``y0 = [theta_s, theta_s', 0, 0, theta_n, theta_n']`` from ``q``,
     and whether ``q`` lies on the section. Off the section, ``y0`` is a finite placeholder."""
-    cos_s = (p.l + p.r0_eff) * jnp.cos(q[1]) / p.l
+    cos_s = (p.l + p.r0_eff) * cos(q[1]) / p.l
     valid = jnp.all(jnp.isfinite(q)) & (q[1] >= min_swing_angle(p)) & (q[1] < jnp.pi / 2)
     safe_cos = jnp.where(valid, jnp.clip(cos_s, -1.0, 1.0), 0.5)  # double-where: finite grads
     theta_s = -jnp.arccos(safe_cos)

@@ -5,7 +5,8 @@ Why: XLA:CPU computes ``jnp.sin`` and ``jnp.cos`` with a scalar library call per
 vectorises. A Dopri8 step of single support made 45 of those calls per walker (13 evaluations of
 the field, three angles each, and the guards), 560 of the step's ~880 ns. Written as arithmetic,
 XLA fuses and vectorises them with the rest of the step: a sine and a cosine together cost about
-10 ns, and the batched map runs ~1.5x faster (README, "Map throughput").
+10 ns, and the batched map runs ~2x faster (README, "Performance"; its cost: larger programs, which
+compile in ~1.3x the time).
 
 Method (Cephes, S. L. Moshier, ``sin.c``): with ``k`` the integer nearest ``x / (pi/2)``,
 ``z = x - k pi/2`` (``|z| <= pi/4``, pi/2 in three parts so that ``k pi/2`` loses nothing for
