@@ -6,6 +6,7 @@ elemental emitters, ``hybrid/programs.py``) and with XLA's default fusion emitte
 the same points.
 
     python benchmarks/bench_map.py [--sizes 1,100,1000,10000] [--scipy-points 200] [--core 0]
+    python benchmarks/bench_map.py --limits [--sizes 4096] [--core 0]
 
 Points: walkers around the paper's p2 (k 100 +- 10, r0 0.11 +- 0.02, trig -0.25 +- 0.15) started
 near its gait, so batches mix walking and failing steps as sweeps do. One set of max(sizes)
@@ -13,6 +14,14 @@ points is drawn; a batch of n is its first n points, and the scipy rate is taken
 ``--scipy-points`` of them (scipy's cost per map does not depend on a batch). The process is
 pinned to one core and XLA to one thread (set before jax is imported), so maps/s are per core.
 Compile times are without the persistent compilation cache.
+
+``--limits`` measures what limits the default solver's rate instead, on the first max(sizes) points,
+in the same process: the same points in chunks of 64 against the default 128 (a chunk's solver
+iterations cost a fixed overhead, ``a``, plus arithmetic per lane, ``b``: with ``r = rate(64) /
+rate(128)``, ``a / b = 128 (1 - r) / (2 r - 1)`` lanes, and the overhead's share of a chunk of 128 is
+``a / (a + 128 b)``), and the points sorted by (status, solver steps) against the order drawn (the
+share of the time lanes wait in lockstep for the slowest of their chunk, at most; every result is
+the same bit for bit, reordered).
 """
 
 import argparse
@@ -24,6 +33,7 @@ _parser = argparse.ArgumentParser()
 _parser.add_argument("--sizes", default="1,100,1000,10000")
 _parser.add_argument("--scipy-points", type=int, default=200)
 _parser.add_argument("--core", type=int, default=0, help="the CPU core to pin the process to")
+_parser.add_argument("--limits", action="store_true", help="measure what limits the rate (module docstring)")
 ARGS = _parser.parse_args()
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from map_points import points  # noqa: E402
@@ -89,8 +99,43 @@ def jax_rate(config, options, q, p):
     return q.shape[0] / min(w for w, _ in runs), q.shape[0] / min(c for _, c in runs), compile_s, info
 
 
+def limits(n):
+    """Print the chunk and lockstep measurements of ``--limits`` on the first ``n`` points."""
+    q, p = points(n)
+
+    def program(chunk):
+        return jax.jit(lambda q, p: tc.map_batch(q, p, DEFAULT, chunk=chunk)).lower(q, p).compile()
+
+    def rate(compiled, q, p):
+        out = jax.block_until_ready(compiled(q, p))
+        return n / min(timed(lambda: jax.block_until_ready(compiled(q, p)))[1] for _ in range(3)), out
+
+    default = program(128)
+    r128, out = rate(default, q, p)
+    r64, _ = rate(program(64), q, p)
+    r = r64 / r128
+    lanes = 128 * (1 - r) / (2 * r - 1)
+    print(
+        f"{n:,} points, one core: chunks of 128 {r128:,.0f} maps/s, of 64 {r64:,.0f} ({r:.2f}x): a chunk's fixed cost "
+        f"per solver iteration is that of {lanes:.0f} lanes' arithmetic, {lanes / (lanes + 128):.0%} of a chunk of 128"
+    )
+    steps, status = np.asarray(out[1].solver_steps), np.asarray(out[1].status)
+    order = np.lexsort((steps, status))
+    qs = q[order]
+    ps = jax.tree_util.tree_map(lambda x: x[order] if np.ndim(x) and np.shape(x)[0] == n else x, p)
+    r_sorted, out_sorted = rate(default, qs, ps)
+    same = np.array_equal(np.asarray(out_sorted[0]), np.asarray(out[0])[order], equal_nan=True)
+    print(
+        f"sorted by (status, solver steps): {r_sorted:,.0f} maps/s against {r128:,.0f} as drawn ({r_sorted / r128:.2f}x): "
+        f"lanes wait in lockstep for at most {1 - r128 / r_sorted:.0%} of the time; the same results: {same}"
+    )
+
+
 def main():
     sizes = [int(s) for s in ARGS.sizes.split(",")]
+    if ARGS.limits:
+        limits(max(sizes))
+        return
     k = ARGS.scipy_points
     q_all, p_all = points(max(sizes + [k]))
     print(PINNED)
