@@ -27,9 +27,10 @@ TIGHT = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14)
 TIGHT_REVERSE = tc.SolverConfig(rtol=1e-13, atol=1e-14, event_tol=1e-14, adjoint="reverse")
 NEWTON_TOL = 1e-10
 # The finite differences' fixed points, a decade tighter again: at TIGHT the differences carried
-# that noise divided by the step, up to 1.1e-6 relative in d speed / d trig at p2 (h 1e-4 or 8e-4
-# against 2e-4 moved it from -8e-7 to +1e-6), twice the tolerance they check. Here the largest
-# is 5e-8 for speed and mCoT and 1.2e-5 for the rest (d lambda_max / dk, the post-collision gait).
+# that noise divided by the step, up to 1.1e-6 relative in d speed / d trig at p2, twice the
+# tolerance they check (with the library's sines, steps of 1e-4 and 8e-4 instead of 2e-4 gave
+# -8e-7 and -1.1e-6; the polynomial ones gave +1.1e-6 at 2e-4). Here the largest is 5e-8 for speed
+# and mCoT and 1.2e-5 for the rest (d lambda_max / dk, the post-collision gait).
 FD_CONFIG = tc.SolverConfig(rtol=1e-14, atol=1e-15, event_tol=1e-14)
 FD_NEWTON_TOL = 1e-13  # below the floor: Newton runs until no step helps
 
