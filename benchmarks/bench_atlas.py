@@ -159,11 +159,18 @@ def program_compile_times(tc) -> list[tuple[str, float]]:
         if event == "/jax/core/compile/backend_compile_duration":
             times.append((str(kwargs.get("fun_name", "?")), seconds))
 
+    # Without the saved programs: loaded from an export, every program is named ``call``.
+    saved = os.environ.get("TCAACG_SAVED_PROGRAMS")
+    os.environ["TCAACG_SAVED_PROGRAMS"] = "0"
     jax.monitoring.register_event_duration_secs_listener(listen)
     try:
         tc.sweep(COMPILE_GRID, {"k": 100.0}, progress=False)
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
+        if saved is None:
+            os.environ.pop("TCAACG_SAVED_PROGRAMS")
+        else:
+            os.environ["TCAACG_SAVED_PROGRAMS"] = saved
     return sorted(times, key=lambda t: -t[1])
 
 
