@@ -32,9 +32,14 @@ def rigid_stance_load(y, p):
     return _rigid_load(cos(y[0] + p.slope), y[1], p)
 
 
+def _stance_load(cos_stance, y, p, extending):
+    """``stance_load`` from ``cos(theta_s + gamma)``, which the field computes with its other angle."""
+    return jnp.where(extending, spring_force(y[2], p), _rigid_load(cos_stance, y[1], p))
+
+
 def stance_load(y, p, extending):
     """Axial load N of the stance leg on the hip [N] (compression > 0)."""
-    return jnp.where(extending, spring_force(y[2], p), rigid_stance_load(y, p))
+    return _stance_load(cos(y[0] + p.slope), y, p, extending)
 
 
 def single_support_field(t, y, args):
@@ -44,7 +49,7 @@ def single_support_field(t, y, args):
     theta_s, dtheta_s, r, dr, theta_n, dtheta_n = y
     # Both angles in one reduction: half the operations for XLA to compile (sincos.py).
     (sin_stance, sin_between), (cos_stance, _) = sin_cos(jnp.stack([theta_s + p.slope, theta_s - theta_n]))
-    load = jnp.where(extending, spring_force(r, p), _rigid_load(cos_stance, dtheta_s, p))
+    load = _stance_load(cos_stance, y, p, extending)
     length = p.l + r
     ddr = jnp.where(extending, load / p.m_b + length * dtheta_s**2 - p.g * cos_stance, 0.0)
     ddtheta_s = (p.g * sin_stance - 2.0 * dr * dtheta_s) / length
