@@ -27,6 +27,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
@@ -159,18 +160,13 @@ def program_compile_times(tc) -> list[tuple[str, float]]:
         if event == "/jax/core/compile/backend_compile_duration":
             times.append((str(kwargs.get("fun_name", "?")), seconds))
 
-    # Without the saved programs: loaded from an export, every program is named ``call``.
-    saved = os.environ.get("TCAACG_SAVED_PROGRAMS")
-    os.environ["TCAACG_SAVED_PROGRAMS"] = "0"
     jax.monitoring.register_event_duration_secs_listener(listen)
+    # Without the saved programs: loaded from an export, every program is named ``call``.
     try:
-        tc.sweep(COMPILE_GRID, {"k": 100.0}, progress=False)
+        with mock.patch.dict(os.environ, {"TCAACG_SAVED_PROGRAMS": "0"}):
+            tc.sweep(COMPILE_GRID, {"k": 100.0}, progress=False)
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
-        if saved is None:
-            os.environ.pop("TCAACG_SAVED_PROGRAMS")
-        else:
-            os.environ["TCAACG_SAVED_PROGRAMS"] = saved
     return sorted(times, key=lambda t: -t[1])
 
 
